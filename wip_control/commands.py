@@ -1,0 +1,191 @@
+"""Velocity commands: scenario profiles and command shaping.
+
+A :class:`CommandProfile` gives the commanded forward velocity ``v`` (m/s) and yaw rate
+``omega`` (rad/s) as a function of time (piecewise constant or piecewise linear). The
+:class:`CommandShaper` turns the latest command into the desired trajectory of the yaw and
+forward DOFs (``zeta1d``, ``zeta2d`` and their derivatives) that the trajectory generator and the
+reference model use. With shaping enabled it is a first-order lag with rate limits::
+
+    v_d_dot = clip((v_cmd - v_d) / time_constant, -accel_limit, accel_limit)
+
+(the same for ``omega_d``), so the desired acceleration is bounded; ``zeta2d`` and ``zeta1d``
+integrate ``v_d`` and ``omega_d``. With shaping disabled (the paper) the command is used as is.
+A stale command (older than the timeout) is replaced by zero and ramped down with
+``stale_accel`` even when shaping is disabled.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+INTERPOLATION = ('step', 'linear')
+
+
+def _finite_list(name: str, value: object) -> tuple[float, ...]:
+    if not isinstance(value, (list, tuple)) or len(value) == 0:
+        raise ValueError(f'{name} must be a non-empty list of numbers, got {value!r}')
+    out = []
+    for i, v in enumerate(value):
+        if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
+            raise ValueError(f'{name}[{i}] must be a finite number, got {v!r}')
+        out.append(float(v))
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class CommandProfile:
+    """Commanded ``(v, omega)`` at the listed times (s), held or interpolated in between.
+
+    Section VI: ``v = 0`` and ``omega = -0.05 rad/s`` (the desired yaw ``-0.05 t``) from t = 0.
+    """
+
+    times: tuple[float, ...] = (0.0,)
+    v: tuple[float, ...] = (0.0,)
+    omega: tuple[float, ...] = (-0.05,)
+    interpolation: str = 'step'
+
+    def __post_init__(self) -> None:
+        times = _finite_list('profile.times', self.times)
+        v = _finite_list('profile.v', self.v)
+        omega = _finite_list('profile.omega', self.omega)
+        if not (len(times) == len(v) == len(omega)):
+            raise ValueError('profile.times, profile.v and profile.omega must have the same '
+                             f'length, got {len(times)}, {len(v)}, {len(omega)}')
+        if any(b <= a for a, b in zip(times, times[1:])):
+            raise ValueError(f'profile.times must be strictly increasing, got {times}')
+        if self.interpolation not in INTERPOLATION:
+            raise ValueError(f'profile.interpolation must be one of {INTERPOLATION}, '
+                             f'got {self.interpolation!r}')
+        object.__setattr__(self, 'times', times)
+        object.__setattr__(self, 'v', v)
+        object.__setattr__(self, 'omega', omega)
+
+    def __call__(self, t: float) -> tuple[float, float]:
+        """Commanded ``(v, omega)`` at time ``t``."""
+        if self.interpolation == 'linear':
+            return (float(np.interp(t, self.times, self.v)),
+                    float(np.interp(t, self.times, self.omega)))
+        i = 0
+        for k, tk in enumerate(self.times):
+            if tk <= t:
+                i = k
+            else:
+                break
+        return self.v[i], self.omega[i]
+
+
+@dataclass(frozen=True)
+class ShapingParams:
+    """Command shaping and the desired trajectory's initial values.
+
+    Parameters
+    ----------
+    enabled : bool
+        Rate-limited lag on the command (False: the paper, commands used as is).
+    time_constant : float
+        Lag time constant, s.
+    accel_limit : float
+        Bound on ``v_d_dot``, m/s^2.
+    yaw_accel_limit : float
+        Bound on ``omega_d_dot``, rad/s^2.
+    stale_accel : float
+        Ramp rate towards zero of ``v_d`` when the command is stale, m/s^2 (the yaw rate ramps
+        at ``stale_accel / 0.5 m``, i.e. the same for a wheel at 0.5 m).
+    yaw0 : float
+        Initial desired yaw ``zeta1d(0)``, rad (paper: 0, desired yaw ``-0.05 t``).
+    """
+
+    enabled: bool = False
+    time_constant: float = 0.1
+    accel_limit: float = 0.3
+    yaw_accel_limit: float = 0.5
+    stale_accel: float = 0.5
+    yaw0: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.enabled, bool):
+            raise ValueError(f'shaping.enabled must be a bool, got {self.enabled!r}')
+        for name in ('time_constant', 'accel_limit', 'yaw_accel_limit', 'stale_accel'):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0.0:
+                raise ValueError(f'shaping.{name} must be finite and > 0, got {v!r}')
+        if not isinstance(self.yaw0, (int, float)) or not math.isfinite(self.yaw0):
+            raise ValueError(f'shaping.yaw0 must be a finite number, got {self.yaw0!r}')
+
+
+class DesiredMotion(NamedTuple):
+    """Desired yaw and forward motion at one instant."""
+
+    yaw_d: float       # zeta1d, rad
+    yaw_rate_d: float  # rad/s
+    yaw_acc_d: float   # rad/s^2
+    x_d: float         # zeta2d, m
+    v_d: float         # m/s
+    a_d: float         # m/s^2
+
+
+# Shaper state: [v_d, omega_d, x_d, yaw_d].
+STATE_SIZE = 4
+
+
+def _lag(target: float, value: float, tc: float, limit: float) -> float:
+    rate = (target - value) / tc
+    return limit if rate > limit else (-limit if rate < -limit else rate)
+
+
+def shaper_law(state: np.ndarray | list[float], v_cmd: float, omega_cmd: float, stale: bool,
+               p: ShapingParams) -> tuple[DesiredMotion, list[float]]:
+    """Desired motion and state derivative for the latest command (pure).
+
+    When shaping is disabled and the command is fresh, the outputs equal the command and
+    the state's velocity entries are not used (their derivative drives them to the command
+    instantly in :meth:`CommandShaper.step`).
+    """
+    v_d, w_d, x_d, yaw_d = state[0], state[1], state[2], state[3]
+    if stale:
+        v_cmd = 0.0
+        omega_cmd = 0.0
+    if p.enabled or stale:
+        if p.enabled:
+            a = _lag(v_cmd, v_d, p.time_constant, p.accel_limit)
+            b = _lag(omega_cmd, w_d, p.time_constant, p.yaw_accel_limit)
+        else:
+            a = _lag(v_cmd, v_d, p.time_constant, p.stale_accel)
+            b = _lag(omega_cmd, w_d, p.time_constant, p.stale_accel / 0.5)
+        out = DesiredMotion(yaw_d, w_d, b, x_d, v_d, a)
+        return out, [a, b, v_d, w_d]
+    out = DesiredMotion(yaw_d, omega_cmd, 0.0, x_d, v_cmd, 0.0)
+    return out, [0.0, 0.0, v_cmd, omega_cmd]
+
+
+class CommandShaper:
+    """Sampled command shaping (explicit Euler between calls, like the other cores)."""
+
+    def __init__(self, params: ShapingParams, x0: float = 0.0, v0: float = 0.0,
+                 omega0: float = 0.0) -> None:
+        self.params = params
+        self.state = [v0 if params.enabled else 0.0, omega0 if params.enabled else 0.0,
+                      x0, params.yaw0]
+        self._t_prev: float | None = None
+        self._dot_prev = [0.0] * STATE_SIZE
+
+    def step(self, t: float, v_cmd: float, omega_cmd: float,
+             stale: bool = False) -> DesiredMotion:
+        """Advance to ``t`` (s) and return the desired motion for the latest command."""
+        if self._t_prev is not None:
+            dt = t - self._t_prev
+            if dt < 0.0:
+                raise ValueError(f'time went backwards: {t} < {self._t_prev}')
+            self.state = [s + dt * d for s, d in zip(self.state, self._dot_prev)]
+        out, dot = shaper_law(self.state, v_cmd, omega_cmd, stale, self.params)
+        if not (self.params.enabled or stale):
+            # Unshaped: the held velocities are the command (start point of a stale ramp).
+            self.state[0] = out.v_d
+            self.state[1] = out.yaw_rate_d
+        self._t_prev = t
+        self._dot_prev = dot
+        return out

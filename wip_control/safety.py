@@ -1,0 +1,83 @@
+"""Torque supervision shared by the controllers (in-process and in the nodes).
+
+* Torques are saturated per wheel at ``torque_limit`` (N*m).
+* A tilt beyond ``tilt_limit`` (rad) latches a FAULT: zero torque until :meth:`reset` (the
+  model is singular at ``|alpha| = pi/2``; past the limit the vehicle is treated as fallen).
+* A non-finite torque from a control law is replaced by zero and counted.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import NamedTuple
+
+
+@dataclass(frozen=True)
+class SafetyParams:
+    """Limits of the torque supervisor and the state-staleness timeout.
+
+    Parameters
+    ----------
+    torque_limit : float
+        Per-wheel torque bound, N*m (inf: none, as in the paper).
+    tilt_limit : float
+        Tilt that latches the fault, rad (< pi/2).
+    state_timeout : float
+        Age after which the state is stale and the controller outputs zero torque, s (wall
+        time in realtime pacing; lockstep never goes stale by construction).
+    """
+
+    torque_limit: float = math.inf
+    tilt_limit: float = 1.2
+    state_timeout: float = 0.1
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.torque_limit, (int, float)) or math.isnan(self.torque_limit) \
+                or self.torque_limit <= 0.0:
+            raise ValueError(f'safety.torque_limit must be > 0 (inf: none), '
+                             f'got {self.torque_limit!r}')
+        if not isinstance(self.tilt_limit, (int, float)) or not 0.0 < self.tilt_limit < math.pi / 2:
+            raise ValueError(f'safety.tilt_limit must be in (0, pi/2) rad, got {self.tilt_limit!r}')
+        for name in ('state_timeout',):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0.0:
+                raise ValueError(f'safety.{name} must be finite and > 0, got {v!r}')
+
+
+class Supervised(NamedTuple):
+    tau_l: float
+    tau_r: float
+    saturated: bool
+    fault: bool
+
+
+class TorqueSupervisor:
+    """Saturation, tilt fault latch and non-finite guard for wheel torques."""
+
+    def __init__(self, params: SafetyParams) -> None:
+        self.params = params
+        self.fault = False
+        self.nonfinite_count = 0
+        self.saturation_count = 0
+
+    def reset(self) -> None:
+        """Clear a latched fault."""
+        self.fault = False
+
+    def apply(self, tau_l: float, tau_r: float, tilt: float) -> Supervised:
+        """Supervised wheel torques (N*m) for the law's output at measured tilt (rad)."""
+        if not math.isfinite(tilt) or abs(tilt) > self.params.tilt_limit:
+            self.fault = True
+        if self.fault:
+            return Supervised(0.0, 0.0, False, True)
+        if not (math.isfinite(tau_l) and math.isfinite(tau_r)):
+            self.nonfinite_count += 1
+            return Supervised(0.0, 0.0, False, False)
+        lim = self.params.torque_limit
+        sat_l = min(max(tau_l, -lim), lim)
+        sat_r = min(max(tau_r, -lim), lim)
+        saturated = sat_l != tau_l or sat_r != tau_r
+        if saturated:
+            self.saturation_count += 1
+        return Supervised(sat_l, sat_r, saturated, False)
