@@ -1,0 +1,77 @@
+"""HONN basis (eqs 1-4), P_W (eq 79) and the AGICT weight law (eq 77)."""
+
+import numpy as np
+import pytest
+
+from wip_control.honn import AGICT, AGICTParams, DesiredForward, HONNBasis, lyapunov_P_W, \
+    monomial_exponents
+
+
+def test_lyapunov_equation_residual_is_zero_and_P_W_positive_definite():
+    for k1, k2 in ((1.0, 2.0), (4.0, 1.0), (0.3, 5.0)):
+        P = lyapunov_P_W(k1, k2, (1.0, 2.0))
+        Am = np.array([[0.0, 1.0], [-k1, -k2]])
+        assert np.abs(Am.T @ P + P @ Am + np.diag([1.0, 2.0])).max() < 1e-12
+        assert np.allclose(P, P.T) and np.linalg.eigvalsh(P).min() > 0
+
+
+def test_paper_basis_has_65_non_constant_monomials_of_degree_1_to_3():
+    E = monomial_exponents(6, 65, 3)
+    assert E.shape == (65, 6)
+    deg = E.sum(axis=1)
+    assert deg.min() == 1 and deg.max() == 3
+    assert (deg == 1).sum() == 6 and (deg == 2).sum() == 21 and (deg == 3).sum() == 38
+    assert len({tuple(r) for r in E}) == 65  # no repeated neuron
+    with pytest.raises(ValueError, match='raise honn.max_order'):
+        monomial_exponents(6, 100, 3)
+
+
+def test_basis_satisfies_lemma_1_bounds():
+    rng = np.random.default_rng(3)
+    basis = HONNBasis(6, 65, 3)
+    normalized = HONNBasis(6, 65, 3, normalize=True)
+    for z in rng.normal(scale=3.0, size=(500, 6)):
+        S = basis(z)
+        lam = np.linalg.eigvalsh(np.outer(S, S)).max()
+        assert S @ S < 65  # eq 4, second bound: every |s_i| < 1
+        assert lam == pytest.approx(S @ S, rel=1e-9)  # rank one: lambda_max = S^T S
+        Sn = normalized(z)
+        assert np.linalg.eigvalsh(np.outer(Sn, Sn)).max() < 1.0  # eq 4, first bound
+
+
+def test_weight_law_direction_and_sigma_modification():
+    p = AGICTParams()
+    g = AGICT(p)
+    state = np.concatenate([[0.0, 0.0, 0.0, 0.0], np.full(p.neurons, 0.05)])
+    d = DesiredForward(0.0, 0.0, 0.0)
+    # No tracking error (s = x_r, v = v_r): only the sigma term, W_dot = -gamma sigma W.
+    out = g.law(state, d, 0.0, 0.0, 0.0, 0.0)
+    assert np.allclose(out.state_dot[4:], -p.gamma_w * p.sigma * state[4:])
+    # v above its reference: eq 77 moves W along +S * (P_W phi_tilde)_2 (b < 0 compensation).
+    state[4:] = 0.0
+    out = g.law(state, d, 0.0, 0.3, 0.0, 0.0)
+    S = g.basis(np.array([0.0, 0.0, 0.0, 0.3, 0.0, 0.0]))
+    expected = p.gamma_w * S * (g.P_W[0, 1] * 0.0 + g.P_W[1, 1] * 0.3)
+    assert np.allclose(out.state_dot[4:], expected)
+    # The tilt reference is a double integrator of v_hat (eq 69).
+    assert out.state_dot[0] == state[1] and out.state_dot[1] == out.tilt_acc_d
+
+
+def test_initial_weights_are_seeded_with_the_printed_magnitude():
+    g1, g2 = AGICT(AGICTParams(seed=4)), AGICT(AGICTParams(seed=4))
+    g1.reset(0.0, 0.084)
+    g2.reset(0.0, 0.084)
+    assert np.array_equal(g1.state, g2.state)
+    assert np.allclose(np.abs(g1.state[4:]), 0.05)
+    assert g1.state[2] == 0.0 and g1.state[3] == 0.084  # reference model starts at the plant
+
+
+@pytest.mark.parametrize('kwargs, match', [
+    ({'neurons': 0}, 'agict.neurons'),
+    ({'input_scale': (1.0, 1.0)}, 'agict.input_scale must be a list of 6'),
+    ({'k1': -1.0}, r'agict\.k1 must be > 0'),
+    ({'law': 'other'}, 'agict.law'),
+])
+def test_bad_agict_parameters_are_rejected_naming_the_field(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        AGICTParams(**kwargs)
