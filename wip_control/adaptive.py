@@ -157,39 +157,78 @@ def control_law(state: np.ndarray, xi: np.ndarray, xi_dot: np.ndarray, ref: Refe
     ref : ReferenceSample
         Reference model at the same instant.
     """
-    theta_hat = state[:4]
-    eta_l = state[4:6]
-    Md_inv = np.linalg.inv(ref.M_d)
-    C_m = Md_inv @ ref.C_d
-    K_m = Md_inv @ ref.K_r
-    Gamma = np.diag(p.gamma_z)
-    Lam = C_m - Gamma
-    Lam_dot = Md_inv @ ref.C_d_dot
-    e = xi - ref.xi_d
-    e_dot = xi_dot - ref.xi_d_dot
-    eta_l_dot = -Gamma @ eta_l + Md_inv @ ref.eta + (K_m - Lam_dot - Gamma @ Lam) @ e
-    z = e_dot + Lam @ e + eta_l
-    xi_r_dot = ref.xi_d_dot - Lam @ e - eta_l
-    xi_r_ddot = ref.xi_d_ddot - Lam @ e_dot - Lam_dot @ e - eta_l_dot
-    n_xi_dot = math.hypot(xi_dot[0], xi_dot[1])
-    phi = np.array([math.hypot(xi_r_ddot[0], xi_r_ddot[1]),
-                    n_xi_dot * math.hypot(xi_r_dot[0], xi_r_dot[1]),
-                    math.hypot(xi[0], xi[1]) * n_xi_dot,
-                    1.0])
-    sig = np.array([switch(z[0], p.switching, p.boundary_width),
-                    switch(z[1], p.switching, p.boundary_width)])
-    gain = float(phi @ theta_hat)
-    tau = -sig * gain - np.asarray(p.K) * sig  # -Y Theta_hat - K sgn(z)
+    # Plain-float 2x2 algebra: several times faster than NumPy at this size (DESIGN.md).
+    th0, th1, th2, th3, el0, el1 = state.tolist()
+    (m00, m01), (m10, m11) = ref.M_d.tolist()
+    det = m00 * m11 - m01 * m10
+    i00, i01, i10, i11 = m11 / det, -m01 / det, -m10 / det, m00 / det  # M_d^-1
+    (c00, c01), (c10, c11) = ref.C_d.tolist()
+    (k00, k01), (k10, k11) = ref.K_r.tolist()
+    (d00, d01), (d10, d11) = ref.C_d_dot.tolist()
+    g0, g1 = p.gamma_z
+    # C_m = M_d^-1 C_d, K_m = M_d^-1 K_r, Lambda = C_m - Gamma, Lambda_dot = M_d^-1 C_d_dot.
+    L00 = i00 * c00 + i01 * c10 - g0
+    L01 = i00 * c01 + i01 * c11
+    L10 = i10 * c00 + i11 * c10
+    L11 = i10 * c01 + i11 * c11 - g1
+    Km00 = i00 * k00 + i01 * k10
+    Km01 = i00 * k01 + i01 * k11
+    Km10 = i10 * k00 + i11 * k10
+    Km11 = i10 * k01 + i11 * k11
+    Ld00 = i00 * d00 + i01 * d10
+    Ld01 = i00 * d01 + i01 * d11
+    Ld10 = i10 * d00 + i11 * d10
+    Ld11 = i10 * d01 + i11 * d11
+    x0, x1 = float(xi[0]), float(xi[1])
+    xd0, xd1 = float(xi_dot[0]), float(xi_dot[1])
+    r0, r1 = ref.xi_d.tolist()
+    rd0, rd1 = ref.xi_d_dot.tolist()
+    rdd0, rdd1 = ref.xi_d_ddot.tolist()
+    eta0, eta1 = ref.eta.tolist()
+    e0, e1 = x0 - r0, x1 - r1
+    ed0, ed1 = xd0 - rd0, xd1 - rd1
+    # Residual gain R = K_m - Lambda_dot - Gamma Lambda.
+    R00 = Km00 - Ld00 - g0 * L00
+    R01 = Km01 - Ld01 - g0 * L01
+    R10 = Km10 - Ld10 - g1 * L10
+    R11 = Km11 - Ld11 - g1 * L11
+    eld0 = -g0 * el0 + i00 * eta0 + i01 * eta1 + R00 * e0 + R01 * e1
+    eld1 = -g1 * el1 + i10 * eta0 + i11 * eta1 + R10 * e0 + R11 * e1
+    Le0 = L00 * e0 + L01 * e1
+    Le1 = L10 * e0 + L11 * e1
+    z0 = ed0 + Le0 + el0
+    z1 = ed1 + Le1 + el1
+    xr_d0 = rd0 - Le0 - el0
+    xr_d1 = rd1 - Le1 - el1
+    xr_dd0 = rdd0 - (L00 * ed0 + L01 * ed1) - (Ld00 * e0 + Ld01 * e1) - eld0
+    xr_dd1 = rdd1 - (L10 * ed0 + L11 * ed1) - (Ld10 * e0 + Ld11 * e1) - eld1
+    n_xi_dot = math.hypot(xd0, xd1)
+    phi0 = math.hypot(xr_dd0, xr_dd1)
+    phi1 = n_xi_dot * math.hypot(xr_d0, xr_d1)
+    phi2 = math.hypot(x0, x1) * n_xi_dot
+    phi3 = 1.0
+    sig0 = switch(z0, p.switching, p.boundary_width)
+    sig1 = switch(z1, p.switching, p.boundary_width)
+    gain = phi0 * th0 + phi1 * th1 + phi2 * th2 + phi3 * th3
+    K0, K1 = p.K
+    tau0 = -sig0 * (gain + K0)  # -Y Theta_hat - K sgn(z)
+    tau1_ = -sig1 * (gain + K1)
     # Theta_hat_dot = Gamma_Theta^-1 Y^T z, with Y^T z = phi * sum_i sig_i z_i.
-    theta_dot = phi * float(sig @ z) / np.asarray(p.gamma_theta)
-    if p.theta_deadzone > 0.0 and max(abs(z[0]), abs(z[1])) < p.theta_deadzone:
-        theta_dot = np.zeros(4)
+    yz = sig0 * z0 + sig1 * z1
+    gt = p.gamma_theta
+    theta_dot = [phi0 * yz / gt[0], phi1 * yz / gt[1], phi2 * yz / gt[2], phi3 * yz / gt[3]]
+    theta_hat = [th0, th1, th2, th3]
+    if p.theta_deadzone > 0.0 and max(abs(z0), abs(z1)) < p.theta_deadzone:
+        theta_dot = [0.0, 0.0, 0.0, 0.0]
     if p.theta_leakage > 0.0:
-        theta_dot = theta_dot - p.theta_leakage * (theta_hat - np.asarray(p.theta0))
+        theta_dot = [d - p.theta_leakage * (th - t0)
+                     for d, th, t0 in zip(theta_dot, theta_hat, p.theta0)]
     if math.isfinite(p.theta_max):
-        theta_dot = np.where((theta_hat >= p.theta_max) & (theta_dot > 0.0), 0.0, theta_dot)
-    return AdaptiveOutput(tau, float(tau[0]), float(-tau[1]), z, e, theta_hat.copy(),
-                          eta_l.copy(), np.concatenate([theta_dot, eta_l_dot]))
+        theta_dot = [0.0 if (th >= p.theta_max and d > 0.0) else d
+                     for d, th in zip(theta_dot, theta_hat)]
+    return AdaptiveOutput(np.array([tau0, tau1_]), tau0, -tau1_, np.array([z0, z1]),
+                          np.array([e0, e1]), np.array(theta_hat), np.array([el0, el1]),
+                          np.array(theta_dot + [eld0, eld1]))
 
 
 class AdaptiveController:

@@ -34,6 +34,7 @@ constant ``P(t0)``; ``'algebraic'`` uses the ARE solution throughout.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 import math
 from typing import NamedTuple
@@ -213,6 +214,7 @@ class LQRReferenceModel:
     def __init__(self, params: LQRParams) -> None:
         self.params = params
         self._Qbar, self._Md, self._Md_inv = problem_matrices(params)
+        self._Md_list = self._Md.tolist()
         self._horizon = params.tf - params.t0
         n = max(2, int(math.ceil(self._horizon / params.grid_step)) + 1)
         self._grid = np.linspace(params.t0, params.tf, n)
@@ -263,18 +265,25 @@ class LQRReferenceModel:
         return (h00 * self._vals[i] + h10 * self._ders[i] + h01 * self._vals[i + 1]
                 + h11 * self._ders[i + 1])
 
-    def sample(self, t: float, xi_d: np.ndarray, xi_d_dot: np.ndarray,
-               xi_d_ddot: np.ndarray) -> ReferenceSample:
-        """Reference model at ``t`` for the desired ``xi_d`` and its derivatives (2-vectors)."""
+    def sample(self, t: float, xi_d: Sequence[float], xi_d_dot: Sequence[float],
+               xi_d_ddot: Sequence[float]) -> ReferenceSample:
+        """Reference model at ``t`` for the desired ``xi_d`` and its derivatives (2-vectors:
+        yaw, tilt)."""
         g = self.gain_vector(t)
-        K_r = g[_KR].reshape(2, 2)
-        C_d = g[_CD].reshape(2, 2)
-        C_d_dot = g[_CDD].reshape(2, 2)
-        G = g[_G].reshape(2, 4)
-        xi_d = np.asarray(xi_d, dtype=float)
-        xi_d_dot = np.asarray(xi_d_dot, dtype=float)
-        xi_d_ddot = np.asarray(xi_d_ddot, dtype=float)
-        F_eta = G @ np.concatenate([xi_d, xi_d_dot])
-        eta = F_eta + self._Md @ xi_d_ddot + C_d @ xi_d_dot + K_r @ xi_d
-        return ReferenceSample(xi_d, xi_d_dot, xi_d_ddot, self._Md, K_r, C_d, C_d_dot,
-                               F_eta, eta)
+        k00, k01, k10, k11, c00, c01, c10, c11 = g[:8].tolist()
+        G = g[_G].tolist()
+        y0, y1 = float(xi_d[0]), float(xi_d[1])
+        yd0, yd1 = float(xi_d_dot[0]), float(xi_d_dot[1])
+        ydd0, ydd1 = float(xi_d_ddot[0]), float(xi_d_ddot[1])
+        # F_eta = B^T N xi_bar_d (plain floats: faster than NumPy for 2x4).
+        f0 = G[0] * y0 + G[1] * y1 + G[2] * yd0 + G[3] * yd1
+        f1 = G[4] * y0 + G[5] * y1 + G[6] * yd0 + G[7] * yd1
+        (m00, m01), (m10, m11) = self._Md_list
+        eta0 = f0 + m00 * ydd0 + m01 * ydd1 + c00 * yd0 + c01 * yd1 + k00 * y0 + k01 * y1
+        eta1 = f1 + m10 * ydd0 + m11 * ydd1 + c10 * yd0 + c11 * yd1 + k10 * y0 + k11 * y1
+        return ReferenceSample(np.array([y0, y1]), np.array([yd0, yd1]),
+                               np.array([ydd0, ydd1]), self._Md,
+                               np.array([[k00, k01], [k10, k11]]),
+                               np.array([[c00, c01], [c10, c11]]),
+                               g[_CDD].reshape(2, 2), np.array([f0, f1]),
+                               np.array([eta0, eta1]))

@@ -89,10 +89,9 @@ class ReferenceGenerator:
         self.model = LQRReferenceModel(cfg.lqr)
 
     def step(self, traj: TrajectorySample) -> ReferenceSample:
-        return self.model.sample(
-            traj.stamp, np.array([traj.yaw_d, traj.tilt_d]),
-            np.array([traj.yaw_rate_d, traj.tilt_rate_d]),
-            np.array([traj.yaw_acc_d, traj.tilt_acc_d]))
+        return self.model.sample(traj.stamp, (traj.yaw_d, traj.tilt_d),
+                                 (traj.yaw_rate_d, traj.tilt_rate_d),
+                                 (traj.yaw_acc_d, traj.tilt_acc_d))
 
 
 def reference_to_array(stamp: float, ref: ReferenceSample) -> list[float]:

@@ -14,6 +14,7 @@ for robustness sweeps come from a seeded generator, never from a global one.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 import math
 
 import numpy as np
@@ -60,6 +61,12 @@ class DisturbanceParams:
                 or self.scale < 0.0:
             raise ValueError(f'disturbance.scale must be finite and >= 0, got {self.scale!r}')
 
+    @cached_property
+    def terms(self) -> tuple[tuple[float, float, float], ...]:
+        """``(scale * amplitude, frequency, phase)`` of d_v1, d_v2, d_v3, d_alpha."""
+        return tuple((self.scale * s.amplitude, s.frequency, s.phase)
+                     for s in (self.d_v1, self.d_v2, self.d_v3, self.d_alpha))
+
     def with_random_phases(self, rng: np.random.Generator) -> DisturbanceParams:
         """Copy with every phase drawn uniformly in [0, 2 pi) from ``rng``."""
         def redraw(s: Sinusoid) -> Sinusoid:
@@ -76,8 +83,8 @@ def generalized_disturbance(t: float, heading: float,
     """``f_d = [d1_bar, d2_bar, d3_bar]`` of eq 17 at time ``t`` (s) and heading (rad)."""
     if p.scale == 0.0:
         return (0.0, 0.0, 0.0)
-    k = p.scale
-    d1 = k * p.d_v1(t)
-    d2 = k * (p.d_v2(t) * math.cos(heading) + p.d_v3(t) * math.sin(heading))
-    d3 = k * p.d_alpha(t)
-    return (d1, d2, d3)
+    (a1, w1, f1), (a2, w2, f2), (a3, w3, f3), (a4, w4, f4) = p.terms
+    sin = math.sin
+    return (a1 * sin(w1 * t + f1),
+            a2 * sin(w2 * t + f2) * math.cos(heading) + a3 * sin(w3 * t + f3) * sin(heading),
+            a4 * sin(w4 * t + f4))

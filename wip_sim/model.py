@@ -31,6 +31,7 @@ Units: SI, angles in radians. All functions are pure; integration lives in
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 import math
 from typing import NamedTuple
 
@@ -87,6 +88,13 @@ class VehicleParams:
                 "vehicle.inertia_convention must be 'printed' or 'physical', "
                 f'got {self.inertia_convention!r}')
 
+    @cached_property
+    def constants(self) -> tuple[float, float, float, float, float, float]:
+        """State-independent parts of eq 17: ``(d11_0, d22, M L, M L^2, d33, M g L)``."""
+        d11_0, d22 = _inertia_terms(self)
+        ML = self.M * self.L
+        return d11_0, d22, ML, ML * self.L, ML * self.L + self.I_M, self.M * self.g * self.L
+
     def scaled(self, mass: float = 1.0, inertia: float = 1.0) -> VehicleParams:
         """Copy with masses (M, m) and inertias (I_w, I_M) multiplied by the given factors."""
         return VehicleParams(
@@ -125,19 +133,17 @@ def coefficients(alpha: float, alpha_dot: float, omega: float,
     sa = math.sin(alpha)
     ca = math.cos(alpha)
     s2a = 2.0 * sa * ca
-    ML = p.M * p.L
-    ML2 = ML * p.L
-    d11_0, d22 = _inertia_terms(p)
+    d11_0, d22, ML, ML2, d33, MgL = p.constants
     return Coefficients(
         d11=d11_0 + ML2 * sa * sa,
         d22=d22,
         d23=ML * ca,
-        d33=ML2 + p.I_M,
+        d33=d33,
         c11=0.5 * ML2 * alpha_dot * s2a,
         c13=0.5 * omega * ML2 * s2a,
         c23=-ML * alpha_dot * sa,
         c31=-0.5 * omega * ML2 * s2a,
-        g3=-p.M * p.g * p.L * sa,
+        g3=-MgL * sa,
     )
 
 
@@ -174,14 +180,23 @@ def accelerations(alpha: float, omega: float, v: float, alpha_dot: float,
         Generalised disturbance ``[d1_bar, d2_bar, d3_bar]`` (N*m, N, N*m), eq 17.
     p : VehicleParams
     """
-    c = coefficients(alpha, alpha_dot, omega, p)
-    omega_dot = (tau1 - c.c11 * omega - c.c13 * alpha_dot - fd[0]) / c.d11
+    # The entries of eq 17 inlined (same expressions as :func:`coefficients`; this is the
+    # simulator's hot path, and the tests check both against each other).
+    sa = math.sin(alpha)
+    ca = math.cos(alpha)
+    s2a = 2.0 * sa * ca
+    d11_0, d22, ML, ML2, d33, MgL = p.constants
+    d11 = d11_0 + ML2 * sa * sa
+    d23 = ML * ca
+    h = 0.5 * ML2 * s2a
+    # c11 omega + c13 alpha_dot = h (alpha_dot omega + omega alpha_dot)
+    omega_dot = (tau1 - 2.0 * h * alpha_dot * omega - fd[0]) / d11
     # Eq 19: [[d22, d23], [d23, d33]] [v_dot, alpha_ddot] = [r2, r3].
-    r2 = tau2 - c.c23 * alpha_dot - fd[1]
-    r3 = -c.c31 * omega - fd[2] - c.g3
-    det = c.d22 * c.d33 - c.d23 * c.d23
-    v_dot = (c.d33 * r2 - c.d23 * r3) / det
-    alpha_ddot = (c.d22 * r3 - c.d23 * r2) / det
+    r2 = tau2 + ML * sa * alpha_dot * alpha_dot - fd[1]   # - c23 alpha_dot
+    r3 = h * omega * omega - fd[2] + MgL * sa             # - c31 omega - g3
+    det = d22 * d33 - d23 * d23
+    v_dot = (d33 * r2 - d23 * r3) / det
+    alpha_ddot = (d22 * r3 - d23 * r2) / det
     return omega_dot, v_dot, alpha_ddot
 
 
