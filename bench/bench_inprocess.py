@@ -1,0 +1,80 @@
+"""In-process paper scenario: steps/s and real-time factor of both closed-loop forms, the
+Riccati solve time, and the per-core cost of one control step. Prints, never asserts.
+
+    .venv/bin/python bench/bench_inprocess.py [--repeat 3]
+
+The aim (issue 2): the 5 s scenario at Tc = 1 ms in under 0.1 s of loop time (>= 50x real
+time) after a Riccati solve under 50 ms. Times are the minimum over repeats (the machine is
+shared; the minimum is the least disturbed measurement).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+import timeit
+
+import numpy as np
+
+from wip_control.closed_loop import run_continuous, run_sampled
+from wip_control.config import load_config, packaged_config
+from wip_control.reference_model import LQRReferenceModel
+from wip_control.stack import AdaptiveTorqueController, ReferenceGenerator, TrajectoryGenerator
+from wip_sim.simulator import Simulator
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--repeat', type=int, default=3)
+    args = ap.parse_args()
+    cfg = load_config(packaged_config('paper.yaml'))
+    duration = cfg.plant.sim.duration
+
+    solve = []
+    for _ in range(args.repeat):
+        t0 = time.perf_counter()
+        LQRReferenceModel(cfg.reference_model.lqr)
+        solve.append(time.perf_counter() - t0)
+    print(f'Riccati + feed-forward solve and table (3 s horizon, 1 ms grid): '
+          f'{min(solve) * 1e3:.1f} ms (aim < 50 ms)')
+
+    for controller in ('adaptive', 'baseline'):
+        for form, fn in (('sampled', run_sampled), ('continuous', run_continuous)):
+            walls = [fn(cfg, controller).wall_time for _ in range(args.repeat)]
+            steps = int(round(duration / cfg.plant.sim.control_period))
+            w = min(walls)
+            print(f'{controller:8s} {form:10s}: {steps} steps in {w:.3f} s loop time = '
+                  f'{steps / w:8.0f} steps/s, real-time factor {duration / w:6.1f}x '
+                  f'(aim 50x: {duration / w / 50:.2f} of it)')
+
+    # Per-core cost of one sampled step (what each node computes per message).
+    p = cfg.plant
+    sim = Simulator(p.vehicle, p.disturbance, p.initial, p.sim)
+    traj = TrajectoryGenerator(cfg.trajectory_generator)
+    ref = ReferenceGenerator(cfg.reference_model)
+    ctrl = AdaptiveTorqueController(cfg.adaptive_controller)
+    meas = sim.measurement()
+    ts = traj.step(0.0, meas, 0.0, -0.05, False)
+    r = ref.step(ts)
+    ctrl.step(0.0, meas, r)
+    k = [0]
+
+    def t_step() -> None:
+        k[0] += 1
+        traj.step(k[0] * 1e-3, meas, 0.0, -0.05, False)
+
+    def c_step() -> None:
+        k[0] += 1
+        ctrl.step(k[0] * 1e-3, meas, r)
+
+    for name, fn in (('trajectory generator (shaper + AGICT, 65 neurons)', t_step),
+                     ('reference model (LQR sample)', lambda: ref.step(ts)),
+                     ('adaptive controller (law + supervisor)', c_step),
+                     ('plant (RK4, 1 substep)', lambda: sim.step(0.0, 0.0)),
+                     ('HONN basis S(z) alone', lambda: traj.agict.basis(np.zeros(6)))):
+        us = min(timeit.repeat(fn, number=2000, repeat=args.repeat)) / 2000 * 1e6
+        print(f'  {name:52s} {us:7.1f} us')
+
+
+if __name__ == '__main__':
+    main()
