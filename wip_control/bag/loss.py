@@ -1,0 +1,154 @@
+"""Message-loss counters for the recorder (pure).
+
+Two independent signals, both cheap enough for every message:
+
+- :class:`SequenceGapCounter`: the DDS publication sequence number of each received sample
+  (``publication_sequence_number`` in the rmw message info) increases by one per message of a
+  publisher. A jump of ``k > 1`` means ``k - 1`` samples of that publisher never reached the
+  recorder (reader queue overflow, best-effort drop). The number is per *publisher*, and the
+  message info does not say which publisher sent a sample, so the count is exact only while the
+  topic has one publisher; the caller says when that holds.
+- :class:`StampGapCounter`: every ``std_msgs/Float64MultiArray`` of the stack carries in
+  ``data[0]`` the stamp (simulation time, s) of the plant state it was computed from. With a
+  fixed control period ``Tc``, consecutive stamps differ by ``Tc``; a difference of ``m * Tc``
+  (``m >= 2``) means ``m - 1`` steps are missing from the stream, wherever they were lost
+  (upstream node, DDS, recorder). ``Tc`` is estimated online as the smallest increment.
+
+:func:`float64_array_first` reads ``data[0]`` from the CDR bytes of a ``Float64MultiArray``,
+caching the header of the last message per topic so the common case is one byte comparison.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from dataclasses import dataclass
+
+_U32 = struct.Struct('<I')
+_F64 = struct.Struct('<d')
+
+
+@dataclass
+class SequenceGapCounter:
+    """Counts samples missing between consecutive publication sequence numbers."""
+
+    last: int | None = None
+    lost: int = 0  # samples known to be missing
+    resets: int = 0  # sequence went backwards (publisher restarted, or another publisher)
+
+    def update(self, sequence: int) -> int:
+        """Feed the next sequence number; returns how many samples are missing before it."""
+        last, self.last = self.last, sequence
+        if last is None:
+            return 0
+        if sequence > last + 1:
+            missing = sequence - last - 1
+            return missing
+        if sequence <= last:
+            self.resets += 1
+        return 0
+
+    def count(self, missing: int) -> None:
+        """Add ``missing`` samples to :attr:`lost` (the caller confirmed a single publisher)."""
+        self.lost += missing
+
+
+@dataclass
+class StampGapCounter:
+    """Counts missing steps in a stream of stamps that advance by a fixed period.
+
+    With period ``P`` estimated as the smallest increment seen, the stamps from the first one
+    span ``round(span / P)`` periods; every period not covered by a received step is a missing
+    step. Gaps seen before ``P`` is known are counted as soon as a smaller increment reveals it.
+    A stamp below the previous one (a restart) starts a new stream.
+
+    Parameters
+    ----------
+    tolerance
+        Fraction of a period by which a span may exceed a whole number of periods and still
+        count as that number (0.25: 2.2 periods are 2).
+    """
+
+    tolerance: float = 0.25
+    last: float | None = None
+    period: float | None = None  # smallest positive increment seen [s]
+    missing: int = 0  # steps missing from the stream
+    repeated: int = 0  # stamps equal to the previous one
+    restarts: int = 0  # stamps below the previous one
+    _first: float = 0.0
+    _steps: int = 0
+    _base: int = 0  # missing steps counted before the current stream
+
+    def update(self, stamp: float) -> int:
+        """Feed the next stamp [s]; returns how many more steps are now known to be missing."""
+        if math.isnan(stamp):
+            return 0
+        last, self.last = self.last, stamp
+        if last is None or stamp < last:
+            if last is not None:
+                self.restarts += 1
+            self._first, self._steps, self._base = stamp, 0, self.missing
+            return 0
+        step = stamp - last
+        if step == 0.0:
+            self.repeated += 1
+            return 0
+        self._steps += 1
+        if self.period is None or step < self.period * (1.0 - self.tolerance):
+            self.period = step if self.period is None else min(self.period, step)
+        periods = int((stamp - self._first) / self.period + self.tolerance)
+        total = self._base + max(0, periods - self._steps)
+        gap = total - self.missing
+        if gap <= 0:
+            return 0
+        self.missing = total
+        return gap
+
+
+class Float64ArrayFirst:
+    """Reads ``data[0]`` of ``std_msgs/Float64MultiArray`` CDR bytes (little endian)."""
+
+    def __init__(self) -> None:
+        self._prefix = b''
+        self._offset = 0
+
+    def __call__(self, buffer: bytes) -> float | None:
+        """``data[0]``, or ``None`` for an empty or unsupported array."""
+        offset = self._offset
+        if offset and buffer[:offset] == self._prefix[:offset] and len(buffer) >= offset + 8:
+            return _F64.unpack_from(buffer, offset)[0]
+        offset = _first_offset(buffer)
+        if offset is None:
+            return None
+        self._prefix = bytes(buffer[:offset])
+        self._offset = offset
+        return _F64.unpack_from(buffer, offset)[0]
+
+
+def _first_offset(buffer: bytes) -> int | None:
+    """Byte offset of ``data[0]`` in the buffer (``None`` if empty, big endian, or short)."""
+    if len(buffer) < 8 or buffer[0] != 0 or buffer[1] != 1:
+        return None
+    try:
+        pos = 0
+        body = memoryview(buffer)[4:]
+        (count,) = _U32.unpack_from(body, pos)
+        pos += 4
+        for _ in range(count):
+            pos = (pos + 3) & ~3
+            (length,) = _U32.unpack_from(body, pos)
+            pos = ((pos + 4 + length) + 3 & ~3) + 8  # label, then size and stride
+        pos += 4  # data_offset
+        (n,) = _U32.unpack_from(body, pos)
+        pos = (pos + 4 + 7) & ~7
+    except struct.error:
+        return None
+    if n == 0 or pos + 8 > len(body):
+        return None
+    return pos + 4
+
+
+def float64_array_first(buffer: bytes) -> float | None:
+    """``data[0]`` of one ``Float64MultiArray`` (no caching; see :class:`Float64ArrayFirst`)."""
+    offset = _first_offset(buffer)
+    return None if offset is None else _F64.unpack_from(buffer, offset)[0]

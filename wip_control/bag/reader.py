@@ -1,0 +1,390 @@
+"""Read wip_control / rosbag2 MCAP bags without rclpy (pure).
+
+:class:`BagReader` opens a bag directory (``metadata.yaml`` + MCAP) or a bare ``.mcap`` file and
+iterates messages in log-time order (ties in file order) as raw CDR bytes or decoded with the
+schemas stored in the file (``mcap-ros2-support``). :func:`float_array_fields` turns one of the
+stack's ``std_msgs/Float64MultiArray`` topics into ``{label: numpy array}`` using the labels the
+messages carry in ``layout.dim`` (see :mod:`wip_control.layouts`); it decodes that type directly
+with NumPy (about 1.6x the generic decoder; reading the MCAP records dominates).
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Any, NamedTuple, Self
+
+import numpy as np
+from mcap.exceptions import McapError
+from mcap.reader import McapReader, make_reader
+from mcap.records import Channel, Schema
+from mcap.summary import Summary
+from mcap_ros2.decoder import DecoderFactory
+
+from .metadata import (
+    METADATA_FILE,
+    BagError,
+    BagMetadata,
+    QosProfile,
+    parse_qos_profiles,
+)
+
+FLOAT64_MULTIARRAY = 'std_msgs/msg/Float64MultiArray'
+MAGIC = b'\x89MCAP0\r\n'
+
+
+class RawMessage(NamedTuple):
+    """One stored message: topic, times [ns] and the CDR bytes as recorded."""
+
+    topic: str
+    log_time_ns: int
+    publish_time_ns: int
+    data: bytes
+    sequence: int
+
+
+class DecodedMessage(NamedTuple):
+    """One message decoded with its stored schema (attribute access like the ROS message)."""
+
+    topic: str
+    log_time_ns: int
+    message: Any
+
+
+@dataclass(frozen=True)
+class TopicInfo:
+    """A topic of the bag."""
+
+    name: str
+    type: str
+    message_count: int
+    offered_qos_profiles: tuple[QosProfile, ...]
+    type_description_hash: str
+    serialization_format: str
+
+
+def find_mcap(path: str | os.PathLike[str]) -> tuple[Path, Path | None]:
+    """Locate a bag: returns ``(mcap file, metadata.yaml or None)``.
+
+    ``path`` is a bag directory (its ``metadata.yaml`` names the file; without it the single
+    ``*.mcap`` in the directory is used) or an ``.mcap`` file.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise BagError(f'no such bag: {path}')
+    if path.is_file():
+        meta = path.parent / METADATA_FILE
+        return path, meta if meta.is_file() else None
+    meta_path = path / METADATA_FILE
+    if meta_path.is_file():
+        meta = BagMetadata.load(meta_path)
+        if meta.storage_identifier != 'mcap':
+            raise BagError(f'{path}: storage {meta.storage_identifier!r} is not mcap')
+        if len(meta.relative_file_paths) != 1:
+            raise BagError(f'{path}: {len(meta.relative_file_paths)} storage files; only '
+                           f'single-file bags are supported')
+        mcap_path = path / Path(meta.relative_file_paths[0]).name
+        if not mcap_path.is_file():
+            raise BagError(f'{path}: metadata.yaml names {mcap_path.name}, which is missing')
+        return mcap_path, meta_path
+    candidates = sorted(path.glob('*.mcap'))
+    if len(candidates) != 1:
+        raise BagError(f'{path}: not a bag (no metadata.yaml and {len(candidates)} .mcap files)')
+    return candidates[0], None
+
+
+class BagReader:
+    """Reads one bag.
+
+    Parameters
+    ----------
+    path
+        Bag directory or ``.mcap`` file.
+
+    Raises
+    ------
+    BagError
+        If the bag is missing or unreadable, or its MCAP file has no summary (the recorder did
+        not close it: run ``wip-bag recover``).
+    """
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        self.path = Path(path)
+        self.mcap_path, meta_path = find_mcap(self.path)
+        self.metadata: BagMetadata | None = (BagMetadata.load(meta_path)
+                                             if meta_path is not None else None)
+        self._file: IO[bytes] = open(self.mcap_path, 'rb')  # noqa: SIM115 - closed in close()
+        size = os.fstat(self._file.fileno()).st_size
+        head = self._file.read(len(MAGIC))
+        self._file.seek(max(0, size - len(MAGIC)))
+        tail = self._file.read(len(MAGIC))
+        self._file.seek(0)
+        if head != MAGIC:
+            self._file.close()
+            raise BagError(f'{self.mcap_path}: not an MCAP file (starts with {head!r})')
+        if tail != MAGIC or size < 2 * len(MAGIC):
+            self._file.close()
+            raise BagError(f'{self.mcap_path}: the MCAP file has no footer, the bag was not '
+                           f'closed cleanly (recorder killed?); run: wip-bag recover {self.path}')
+        try:
+            self._reader: McapReader = make_reader(self._file,
+                                                   decoder_factories=[DecoderFactory()])
+            header = self._reader.get_header()
+            summary = self._reader.get_summary()
+        except (McapError, struct.error, ValueError, EOFError) as exc:
+            self._file.close()
+            raise BagError(f'{self.mcap_path}: not a readable MCAP file: {exc!r}') from None
+        if summary is None or summary.statistics is None:
+            self._file.close()
+            raise BagError(f'{self.mcap_path}: no MCAP summary, the bag was not closed cleanly '
+                           f'(recorder killed?); run: wip-bag recover {self.path}')
+        self.profile = header.profile
+        self.library = header.library
+        self._summary: Summary = summary
+        self.topics: dict[str, TopicInfo] = self._topics()
+
+    def _topics(self) -> dict[str, TopicInfo]:
+        stats = self._summary.statistics
+        assert stats is not None
+        topics = {}
+        for channel in self._summary.channels.values():
+            schema = self._summary.schemas.get(channel.schema_id)
+            topics[channel.topic] = TopicInfo(
+                name=channel.topic,
+                type=schema.name if schema is not None else '',
+                message_count=stats.channel_message_counts.get(channel.id, 0),
+                offered_qos_profiles=tuple(parse_qos_profiles(
+                    channel.metadata.get('offered_qos_profiles'))),
+                type_description_hash=channel.metadata.get('topic_type_hash', ''),
+                serialization_format=channel.message_encoding,
+            )
+        return topics
+
+    # -- summary -----------------------------------------------------------------------------
+    @property
+    def message_count(self) -> int:
+        """Messages in the bag."""
+        stats = self._summary.statistics
+        assert stats is not None
+        return stats.message_count
+
+    @property
+    def start_time_ns(self) -> int:
+        """Log time of the first message [ns] (0 for an empty bag)."""
+        stats = self._summary.statistics
+        assert stats is not None
+        return stats.message_start_time
+
+    @property
+    def end_time_ns(self) -> int:
+        """Log time of the last message [ns] (0 for an empty bag)."""
+        stats = self._summary.statistics
+        assert stats is not None
+        return stats.message_end_time
+
+    @property
+    def duration_ns(self) -> int:
+        """``end - start`` [ns]."""
+        return max(0, self.end_time_ns - self.start_time_ns)
+
+    @property
+    def chunk_count(self) -> int:
+        """Chunks in the MCAP file."""
+        stats = self._summary.statistics
+        assert stats is not None
+        return stats.chunk_count
+
+    def schemas(self) -> dict[str, Schema]:
+        """Schema record per type name."""
+        return {s.name: s for s in self._summary.schemas.values()}
+
+    def channels(self) -> dict[str, Channel]:
+        """Channel record per topic."""
+        return {c.topic: c for c in self._summary.channels.values()}
+
+    def metadata_records(self) -> dict[str, dict[str, str]]:
+        """MCAP metadata records by name (e.g. ``rosbag2``, ``wip_control``)."""
+        return {m.name: dict(m.metadata) for m in self._reader.iter_metadata()}
+
+    # -- messages ----------------------------------------------------------------------------
+    def _check_topics(self, topics: Iterable[str] | None) -> list[str] | None:
+        if topics is None:
+            return None
+        wanted = list(topics)
+        unknown = [t for t in wanted if t not in self.topics]
+        if unknown:
+            raise BagError(f'{self.path}: no topic {unknown}; topics are {sorted(self.topics)}')
+        return wanted
+
+    def messages(self, topics: Iterable[str] | None = None, *, start_ns: int | None = None,
+                 end_ns: int | None = None) -> Iterator[RawMessage]:
+        """Messages in log-time order as stored bytes.
+
+        Parameters
+        ----------
+        topics
+            Only these topics (default all).
+        start_ns, end_ns
+            Log-time window ``[start, end)`` in ns (default everything).
+        """
+        wanted = self._check_topics(topics)
+        for _schema, channel, message in self._reader.iter_messages(
+                topics=wanted, starting_at=start_ns, ending_before=end_ns, log_time_order=True):
+            yield RawMessage(channel.topic, message.log_time, message.publish_time,
+                             message.data, message.sequence)
+
+    def decoded(self, topics: Iterable[str] | None = None, *, start_ns: int | None = None,
+                end_ns: int | None = None) -> Iterator[DecodedMessage]:
+        """Messages in log-time order, decoded with the schemas stored in the bag."""
+        wanted = self._check_topics(topics)
+        for _schema, channel, message, decoded in self._reader.iter_decoded_messages(
+                topics=wanted, starting_at=start_ns, ending_before=end_ns, log_time_order=True):
+            yield DecodedMessage(channel.topic, message.log_time, decoded)
+
+    def close(self) -> None:
+        """Close the file."""
+        self._file.close()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+# -- std_msgs/Float64MultiArray ----------------------------------------------------------------
+class Float64Array(NamedTuple):
+    """A decoded ``std_msgs/Float64MultiArray``: dimension labels and the data."""
+
+    labels: tuple[str, ...]
+    data: np.ndarray
+
+
+def _parse_float64_multiarray(buffer: bytes) -> tuple[tuple[str, ...], int, int, str]:
+    """Labels, byte offset of ``data[0]`` in ``buffer``, element count and byte order."""
+    if len(buffer) < 4:
+        raise BagError(f'Float64MultiArray: {len(buffer)} bytes is shorter than the header')
+    kind = buffer[1]
+    if buffer[0] != 0 or kind not in (0, 1):
+        raise BagError(f'Float64MultiArray: unsupported CDR encapsulation {buffer[:2].hex()}')
+    endian = '<' if kind == 1 else '>'
+    u32 = struct.Struct(endian + 'I')
+    body = memoryview(buffer)[4:]
+    try:
+        pos = 0
+        (count,) = u32.unpack_from(body, pos)
+        pos += 4
+        labels = []
+        for _ in range(count):
+            pos = (pos + 3) & ~3
+            (length,) = u32.unpack_from(body, pos)
+            pos += 4
+            raw = bytes(body[pos:pos + length])
+            if len(raw) != length:
+                raise BagError('Float64MultiArray: truncated label')
+            labels.append(raw[:-1].decode('utf-8') if length else '')
+            pos += length
+            pos = (pos + 3) & ~3
+            pos += 8  # size, stride
+        pos = (pos + 3) & ~3
+        pos += 4  # data_offset
+        pos = (pos + 3) & ~3
+        (n,) = u32.unpack_from(body, pos)
+        pos += 4
+        if n:
+            pos = (pos + 7) & ~7
+    except struct.error as exc:
+        raise BagError(f'Float64MultiArray: truncated buffer ({exc})') from None
+    if pos + 8 * n > len(body):
+        raise BagError(f'Float64MultiArray: {n} elements do not fit in {len(buffer)} bytes')
+    return tuple(labels), pos + 4, n, endian
+
+
+def decode_float64_multiarray(buffer: bytes) -> Float64Array:
+    """Decode the CDR bytes of one ``std_msgs/msg/Float64MultiArray``.
+
+    Layout (alignment relative to the end of the 4-byte encapsulation header): ``uint32`` count
+    of ``layout.dim``; per dim ``string label`` (``uint32`` length incl. NUL, bytes),
+    ``uint32 size``, ``uint32 stride``; ``uint32 data_offset``; ``uint32`` count of ``data``;
+    ``float64`` elements aligned to 8.
+
+    Raises
+    ------
+    BagError
+        For a truncated buffer or an unsupported encapsulation.
+    """
+    labels, offset, n, endian = _parse_float64_multiarray(buffer)
+    data = np.frombuffer(buffer, dtype=np.dtype(endian + 'f8'), count=n, offset=offset)
+    return Float64Array(labels, data.astype(np.float64))
+
+
+def float_array_fields(reader: BagReader, topic: str, *,
+                       log_time_key: str | None = None) -> dict[str, np.ndarray]:
+    """``{label: values}`` of a stack ``Float64MultiArray`` topic, one entry per message.
+
+    Parameters
+    ----------
+    reader
+        An open bag.
+    topic
+        Absolute topic name of a ``std_msgs/msg/Float64MultiArray`` topic whose messages label
+        every element (``layout.dim[i].label``, e.g. ``'stamp [s]'``).
+    log_time_key
+        If given, also return the log times [s] under this key.
+
+    Returns
+    -------
+    dict[str, numpy.ndarray]
+        Arrays in message order (log-time order), keyed by label in layout order.
+
+    Raises
+    ------
+    BagError
+        If the topic has another type, a message's labels differ from the first message's, or
+        the label count does not match the data length.
+    """
+    info = reader.topics.get(topic)
+    if info is None:
+        raise BagError(f'{reader.path}: no topic {topic}; topics are {sorted(reader.topics)}')
+    if info.type != FLOAT64_MULTIARRAY:
+        raise BagError(f'{topic} has type {info.type}, not {FLOAT64_MULTIARRAY}')
+    labels: tuple[str, ...] | None = None
+    rows: list[np.ndarray] = []
+    times: list[int] = []
+    prefix = b''  # header bytes up to data[0] of the last fully parsed message
+    dtype = np.dtype('<f8')
+    for index, message in enumerate(reader.messages([topic])):
+        data = message.data
+        if (labels is not None and data[:len(prefix)] == prefix
+                and len(data) >= len(prefix) + 8 * len(labels)):
+            # Same layout, count and byte order as the last parsed message (a memcmp).
+            row = np.frombuffer(data, dtype=dtype, count=len(labels), offset=len(prefix))
+        else:
+            got, offset, n, endian = _parse_float64_multiarray(data)
+            if labels is None:
+                labels = got
+                if len(set(labels)) != len(labels):
+                    raise BagError(f'{topic}: duplicate labels {labels}')
+            elif got != labels:
+                raise BagError(f'{topic}: message {index} has labels {got}, '
+                               f'the first message {labels}')
+            if n != len(labels):
+                raise BagError(f'{topic}: message {index} has {n} values for '
+                               f'{len(labels)} labels')
+            dtype = np.dtype(endian + 'f8')
+            row = np.frombuffer(data, dtype=dtype, count=n, offset=offset)
+            prefix = bytes(data[:offset])
+        rows.append(row)
+        times.append(message.log_time_ns)
+    if labels is None:
+        return {} if log_time_key is None else {log_time_key: np.zeros(0)}
+    table = np.vstack(rows).astype(np.float64)
+    result = {label: table[:, i].copy() for i, label in enumerate(labels)}
+    if log_time_key is not None:
+        if log_time_key in result:
+            raise BagError(f'{topic}: log_time_key {log_time_key!r} collides with a label')
+        result[log_time_key] = np.asarray(times, dtype=np.float64) * 1e-9
+    return result
