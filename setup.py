@@ -1,6 +1,8 @@
 """ament_python build script for wip_control (colcon, ``pip install``, ``ros2 run``)."""
 
 from glob import glob
+import os
+import sys
 
 from setuptools import setup
 
@@ -29,6 +31,34 @@ CLI_TOOLS = {
     'wip-sweep': 'wip_control.sweep:main',
 }
 
+# ``ros2 run wip_control <name>`` runs ``<prefix>/lib/wip_control/<name>``. colcon builds run
+# ``setup.py develop/install`` and setup.cfg puts the console scripts there. A wheel (``pip
+# install``) puts them in ``<prefix>/bin``, so wheels also carry one small launcher per
+# executable in ``lib/wip_control`` that runs the console script of the same prefix.
+LAUNCHER = """#!/bin/sh
+# ros2 run launcher of a pip (wheel) install of wip_control: ros2 run looks for executables in
+# <prefix>/lib/wip_control, pip installs console scripts in <prefix>/bin.
+exec "$(dirname "$0")/../../bin/{name}" "$@"
+"""
+WHEEL_COMMANDS = ('bdist_wheel', 'editable_wheel')
+
+
+def ros2_run_launchers() -> list[tuple[str, list[str]]]:
+    """``data_files`` entry with the launchers, for wheel builds only (colcon has the scripts)."""
+    if not any(cmd in sys.argv for cmd in WHEEL_COMMANDS):
+        return []
+    directory = os.path.join('build', 'ros2_run_launchers')
+    os.makedirs(directory, exist_ok=True)
+    files = []
+    for name in ROS_EXECUTABLES:
+        path = os.path.join(directory, name)
+        with open(path, 'w') as f:
+            f.write(LAUNCHER.format(name=name))
+        os.chmod(path, 0o755)
+        files.append(path)
+    return [('lib/' + PACKAGE, files)]
+
+
 setup(
     name=PACKAGE,
     version='0.1.0',
@@ -38,6 +68,7 @@ setup(
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/config', sorted(glob('config/*.yaml'))),
         ('share/' + PACKAGE + '/launch', sorted(glob('launch/*.launch.py'))),
+        *ros2_run_launchers(),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

@@ -1,0 +1,129 @@
+"""Benchmark of the ROS graph against the in-process loop (prints, never asserts).
+
+Lockstep: control steps/s through the chain plant -> trajectory_generator -> reference_model ->
+adaptive_controller -> plant and the real-time factor of the paper scenario at Tc = 1 ms and
+2 ms, each beside the in-process sampled loop (``closed_loop.run_sampled``) of the same run, with
+variants: EventsExecutor vs SingleThreadedExecutor, subscription depth, /clock every step or
+every 10th, all nodes composed in one process. Realtime: period jitter p50/p99, overruns and
+command age at 500 Hz and 1 kHz.
+
+Each graph run is a ``wip-bringup`` child process on its own ROS domain (localhost discovery,
+no recording); its numbers come from the plant's final diagnostics (``summary.json``).
+
+    .venv/bin/python bench/bench_graph.py [--duration S] [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+import subprocess
+import sys
+import tempfile
+import time
+
+from wip_control import processes
+from wip_control.closed_loop import run_sampled
+from wip_control.config import load_config, packaged_config
+
+
+def in_process(period: float, duration: float, controller: str = 'adaptive') -> dict:
+    cfg = load_config(packaged_config('paper.yaml'), None,
+                      [f'plant.sim.control_period={period!r}', f'plant.sim.duration={duration!r}'])
+    r = run_sampled(cfg, controller)
+    return {'steps_per_s': r.steps / r.wall_time, 'rtf': duration / r.wall_time}
+
+
+def graph_run(workdir: Path, label: str, period: float, duration: float, mode: str = 'lockstep',
+              controller: str = 'adaptive', executor: str = 'events', depth: int = 10,
+              clock_every: int = 1, composed: bool = False, record: bool = False) -> dict:
+    run_dir = workdir / label.replace(' ', '_').replace('/', '_')
+    cmd = [sys.executable, '-m', 'wip_control.bringup', '--no-record' if not record else
+           '--record', *([str(run_dir / 'bag')] if record else []), '--run-dir', str(run_dir),
+           '--controller', controller, '--mode', mode, '--duration', str(duration),
+           '--set', f'plant.sim.control_period={period!r}', '--clock-every', str(clock_every)]
+    if composed:
+        cmd.append('--composed')
+    with processes.allocate_domain_id() as lease:
+        env = processes.ros_environment(lease.domain_id)
+        env.update(WIP_EXECUTOR=executor, WIP_STATE_QOS_DEPTH=str(depth))
+        proc = processes.start(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        try:
+            out = proc.communicate(timeout=600)[0].decode(errors='replace')
+        finally:
+            processes.stop(proc)
+    summary_path = run_dir / 'summary.json'
+    if proc.returncode != 0 or not summary_path.exists():
+        return {'error': out.strip().splitlines()[-1:] or ['no output']}
+    summary = json.loads(summary_path.read_text())
+    plant = summary['plant']
+    result = {k: float(plant[k]) for k in ('steps_per_s', 'rtf', 'jitter_p50_us',
+                                           'jitter_p99_us', 'jitter_max_us', 'cmd_age_p50_ms',
+                                           'cmd_age_max_ms') if k in plant}
+    result['overruns'] = int(plant.get('overruns', 0))
+    result['misses'] = int(plant.get('lockstep_misses', 0))
+    steps = summary['steps'] or 1
+    result['cpu_us_per_step'] = sum(summary.get('cpu_s', {}).values()) * 1e6 / steps
+    return result
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--duration', type=float, default=5.0, help='paper scenario length, s')
+    ap.add_argument('--quick', action='store_true', help='only the default variants')
+    args = ap.parse_args(argv)
+    print(f'bench_graph: paper scenario {args.duration:g} s, {os.cpu_count()} CPUs, load '
+          f'{os.getloadavg()[0]:.2f} at start', flush=True)
+    rows = []
+    with tempfile.TemporaryDirectory(prefix='bench_graph_') as tmp:
+        work = Path(tmp)
+        variants = [('events, depth 10', {})]
+        if not args.quick:
+            variants += [('single-threaded', {'executor': 'single'}),
+                         ('events, depth 1', {'depth': 1}),
+                         ('events, /clock every 10', {'clock_every': 10}),
+                         ('composed (1 process)', {'composed': True}),
+                         ('events + recorder', {'record': True})]
+        for period in (1e-3, 2e-3):
+            ref = in_process(period, args.duration)
+            rows.append((f'Tc {period * 1e3:g} ms in-process', ref, ref))
+            print(f'  {rows[-1][0]}: {ref["steps_per_s"]:.0f} steps/s', flush=True)
+            for label, kw in variants:
+                if period != 1e-3 and kw:
+                    continue  # variants at 1 ms only
+                name = f'Tc {period * 1e3:g} ms lockstep, {label}'
+                res = graph_run(work, name, period, args.duration, **kw)
+                rows.append((name, res, ref))
+                print(f'  {name}: {res}', flush=True)
+        print()
+        print(f'{"lockstep run":48s} {"steps/s":>8s} {"RTF":>6s} {"ratio":>6s} '
+              f'{"CPU us/step":>11s} {"misses":>6s}')
+        for name, res, ref in rows:
+            if 'error' in res:
+                print(f'{name:48s} FAILED: {res["error"]}')
+                continue
+            ratio = res['steps_per_s'] / ref['steps_per_s']
+            cpu = f'{res["cpu_us_per_step"]:.0f}' if 'cpu_us_per_step' in res else '-'
+            print(f'{name:48s} {res["steps_per_s"]:8.0f} {res["rtf"]:6.3f} {ratio:6.3f} '
+                  f'{cpu:>11s} {res.get("misses", 0):6d}')
+        print()
+        print(f'{"realtime run":28s} {"jitter p50 us":>13s} {"p99 us":>8s} {"max us":>8s} '
+              f'{"overruns":>8s} {"RTF":>6s} {"cmd age p50/max ms":>19s}')
+        for hz in (500, 1000):
+            res = graph_run(work, f'realtime {hz}', 1.0 / hz, args.duration, mode='realtime')
+            name = f'realtime {hz} Hz, events'
+            if 'error' in res:
+                print(f'{name:28s} FAILED: {res["error"]}')
+                continue
+            print(f'{name:28s} {res.get("jitter_p50_us", 0):13.0f} '
+                  f'{res.get("jitter_p99_us", 0):8.0f} {res.get("jitter_max_us", 0):8.0f} '
+                  f'{res["overruns"]:8d} {res["rtf"]:6.3f} '
+                  f'{res.get("cmd_age_p50_ms", 0):9.2f}/{res.get("cmd_age_max_ms", 0):.2f}')
+    print(f'\nload {os.getloadavg()[0]:.2f} at the end ({time.strftime("%H:%M:%S")})')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,71 @@
+"""The whole stack with ``ros2 launch`` (the same processes and parameters as ``wip-bringup``).
+
+    ros2 launch wip_control wip.launch.py [config:=FILE] [scenario:=NAME]
+        [controller:=adaptive|baseline] [mode:=lockstep|realtime] [duration:=S]
+        [set:='node.param=value;node.param=value'] [namespace:=/wip]
+
+The node list and the resolved params file come from ``wip_control.graph`` and
+``wip_control.config`` exactly as in ``wip-bringup`` (a test keeps the two in step). Instead of
+bringup's ``~/start`` call, the plant runs with ``autostart`` and ``wait_for_nodes`` set to
+every other node, so it takes the first step only once each reports ready on ``/diagnostics``.
+The launch ends when the plant finishes the run. Metrics and recording are bringup's; here use
+``ros2 run wip_control recorder`` alongside if you want a bag.
+"""
+
+from pathlib import Path
+import tempfile
+
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, \
+    RegisterEventHandler
+from launch.event_handlers import OnProcessExit
+from launch.events import Shutdown
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+ARGUMENTS = {
+    'config': ('', 'parameters YAML (default: the packaged config/paper.yaml)'),
+    'scenario': ('', 'named scenario of the config file'),
+    'controller': ('adaptive', 'adaptive or baseline'),
+    'mode': ('', "plant pacing: lockstep or realtime (default: the config's)"),
+    'duration': ('', "run length, s (default: the config's)"),
+    'set': ('', 'overrides node.param=value, separated by ";"'),
+    'namespace': ('/wip', 'namespace of the stack'),
+}
+
+
+def launch_setup(context, *args, **kwargs):
+    from wip_control import graph
+    from wip_control.config import load_config, packaged_config
+
+    def arg(name):
+        return LaunchConfiguration(name).perform(context).strip()
+
+    config = arg('config') or str(packaged_config('paper.yaml'))
+    overrides = [s.strip() for s in arg('set').split(';') if s.strip()]
+    if arg('mode'):
+        overrides.append(f'plant.sim.pacing={arg("mode")}')
+    if arg('duration'):
+        overrides.append(f'plant.sim.duration={float(arg("duration"))!r}')
+    cfg = load_config(config, arg('scenario') or None, overrides)
+    nodes = graph.nodes_for(arg('controller'))
+    others = [n.name for n in nodes if n.name != 'plant']
+    params = graph.write_params(cfg, Path(tempfile.mkdtemp(prefix='wip_launch_')) /
+                                'params.yaml', graph.plant_extra(True, others))
+    actions = []
+    plant = None
+    for node in nodes:
+        action = Node(package='wip_control', executable=node.executable, name=node.name,
+                      namespace=arg('namespace'), parameters=[str(params)], output='screen')
+        actions.append(action)
+        if node.name == 'plant':
+            plant = action
+    actions.append(RegisterEventHandler(OnProcessExit(
+        target_action=plant, on_exit=[EmitEvent(event=Shutdown(reason='the plant finished'))])))
+    return actions
+
+
+def generate_launch_description():
+    return LaunchDescription(
+        [DeclareLaunchArgument(name, default_value=default, description=text)
+         for name, (default, text) in ARGUMENTS.items()] + [OpaqueFunction(function=launch_setup)])

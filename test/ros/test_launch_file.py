@@ -1,0 +1,89 @@
+"""``launch/wip.launch.py`` starts the same executables with the same parameters as
+``wip-bringup``. launch and launch_ros are not installed here, so they are replaced by recording
+stand-ins and the launch file's OpaqueFunction is evaluated with a stand-in context."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+import sys
+import types
+
+import pytest
+import yaml
+
+from wip_control import graph
+from wip_control.bringup import parse_args, resolve_config
+
+from conftest import PAPER, REPO
+
+
+class Recorded:
+    def __init__(self, *args, **kwargs):
+        self.args, self.kwargs = args, kwargs
+
+
+class LaunchConfiguration:
+    def __init__(self, name):
+        self.name = name
+
+    def perform(self, context):
+        return context[self.name]
+
+
+@pytest.fixture
+def launch_module(monkeypatch):
+    fakes = {
+        'launch': {'LaunchDescription': Recorded},
+        'launch.actions': {n: type(n, (Recorded,), {}) for n in (
+            'DeclareLaunchArgument', 'EmitEvent', 'OpaqueFunction', 'RegisterEventHandler')},
+        'launch.event_handlers': {'OnProcessExit': Recorded},
+        'launch.events': {'Shutdown': Recorded},
+        'launch.substitutions': {'LaunchConfiguration': LaunchConfiguration},
+        'launch_ros': {}, 'launch_ros.actions': {'Node': type('Node', (Recorded,), {})},
+    }
+    for name, attrs in fakes.items():
+        module = types.ModuleType(name)
+        for key, value in attrs.items():
+            setattr(module, key, value)
+        monkeypatch.setitem(sys.modules, name, module)
+    spec = importlib.util.spec_from_file_location('wip_launch', REPO / 'launch' / 'wip.launch.py')
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize('controller', ['adaptive', 'baseline'])
+def test_launch_file_starts_what_bringup_starts(launch_module, controller, tmp_path):
+    desc = launch_module.generate_launch_description()
+    entities = desc.args[0]
+    defaults = {e.args[0]: e.kwargs['default_value'] for e in entities
+                if type(e).__name__ == 'DeclareLaunchArgument'}
+    opaque = next(e for e in entities if type(e).__name__ == 'OpaqueFunction')
+    context = dict(defaults, config=str(PAPER), controller=controller, duration='2.5',
+                   mode='lockstep', set='plant.vehicle.M=16.0')
+    actions = opaque.kwargs['function'](context)
+    nodes = [a for a in actions if type(a).__name__ == 'Node']
+
+    expected = graph.nodes_for(controller)
+    assert [(n.kwargs['executable'], n.kwargs['name']) for n in nodes] == \
+        [(n.executable, n.name) for n in expected]
+    assert all(n.kwargs['package'] == 'wip_control' for n in nodes)
+    assert {n.kwargs['namespace'] for n in nodes} == {'/wip'}
+
+    # The parameters: what bringup writes for the same arguments, except how the plant starts.
+    args = parse_args(['--config', str(PAPER), '--controller', controller, '--duration', '2.5',
+                       '--mode', 'lockstep', '--set', 'plant.vehicle.M=16.0'])
+    _, cfg = resolve_config(args)
+    bringup_doc = graph.params_file_document(cfg, graph.plant_extra(False))
+    files = {n.kwargs['parameters'][0] for n in nodes}
+    assert len(files) == 1
+    launch_doc = yaml.safe_load(Path(files.pop()).read_text())
+    plant = launch_doc['/**/plant']['ros__parameters']
+    assert plant.pop('autostart') is True
+    assert plant.pop('wait_for_nodes') == [n.name for n in expected if n.name != 'plant']
+    assert bringup_doc['/**/plant']['ros__parameters'].pop('autostart') is False
+    assert launch_doc == bringup_doc
+    # The launch ends when the plant exits.
+    handler = next(a for a in actions if type(a).__name__ == 'RegisterEventHandler')
+    assert handler.args[0].kwargs['target_action'] is nodes[-1]

@@ -1,0 +1,135 @@
+"""``ros2 run wip_control <exe>`` really works: in a colcon install tree and after a pip (wheel)
+install. There is no ``ros2`` CLI here, so the lookup ``ros2 run`` does is reproduced: the
+package prefix from the ament index on ``AMENT_PREFIX_PATH`` (``ament_index_python``), then the
+executable file ``<prefix>/lib/wip_control/<exe>``; each node executable must start (log its
+configuration) and exit with status 0 on SIGINT."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+
+import pytest
+
+from wip_control import graph
+from wip_control.config import load_config
+from wip_control.processes import wait_for
+
+from conftest import PAPER, REPO, wait_exit
+
+NODES = ('plant', 'trajectory_generator', 'reference_model', 'adaptive_controller',
+         'baseline_controller', 'command')
+HELP = ('bringup', 'player')
+PY = f'python{sys.version_info.major}.{sys.version_info.minor}'
+
+
+def setup_executables() -> set[str]:
+    """``ROS_EXECUTABLES`` of setup.py (read, not imported: importing runs setup())."""
+    import ast
+    tree = ast.parse((REPO / 'setup.py').read_text())
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and node.targets[0].id == 'ROS_EXECUTABLES':
+            return set(ast.literal_eval(node.value))
+    raise AssertionError('ROS_EXECUTABLES not found in setup.py')
+
+
+@pytest.fixture(scope='module')
+def colcon_install(tmp_path_factory) -> tuple[Path, Path]:
+    ws = tmp_path_factory.mktemp('colcon_ws')
+    colcon = Path(sys.executable).with_name('colcon')
+    proc = subprocess.run(
+        [str(colcon), '--log-base', str(ws / 'log'), 'build', '--base-paths', str(REPO),
+         '--build-base', str(ws / 'build'), '--install-base', str(ws / 'install'),
+         '--packages-select', 'wip_control'],
+        cwd=ws, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    prefix = ws / 'install' / 'wip_control'
+    return prefix, prefix / 'lib' / PY / 'site-packages'
+
+
+@pytest.fixture(scope='module')
+def pip_install(tmp_path_factory) -> tuple[Path, Path]:
+    """A fresh venv with ``pip install`` of the package (a wheel build, not editable).
+
+    The ROS wheels and the other dependencies come from this test run's environment through a
+    ``.pth`` line (no downloads). pip leaves the test environment's own wip_control alone: it
+    lies outside the new venv. (``pip install --prefix`` from the test environment would
+    uninstall it.)
+    """
+    import site
+    import venv
+    prefix = tmp_path_factory.mktemp('pip_venv')
+    venv.EnvBuilder(with_pip=True).create(prefix)
+    site_dir = prefix / 'lib' / PY / 'site-packages'
+    (site_dir / 'wip_test_dependencies.pth').write_text(
+        '\n'.join(site.getsitepackages()) + '\n')
+    proc = subprocess.run(
+        [str(prefix / 'bin' / 'python'), '-m', 'pip', 'install', '--quiet', '--no-deps',
+         '--no-build-isolation', '--no-index', str(REPO)],
+        capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    return prefix, site_dir
+
+
+def ros2_run_path(prefix: Path, exe: str, monkeypatch) -> Path:
+    """What ``ros2 run wip_control exe`` executes, found the way ros2run finds it."""
+    from ament_index_python.packages import get_package_prefix
+    monkeypatch.setenv('AMENT_PREFIX_PATH', os.pathsep.join(
+        [str(prefix), os.environ.get('AMENT_PREFIX_PATH', sys.prefix)]))
+    found = Path(get_package_prefix('wip_control'))
+    assert found == prefix
+    path = found / 'lib' / 'wip_control' / exe
+    assert path.is_file() and os.access(path, os.X_OK), path
+    return path
+
+
+def check_install(prefix: Path, site: Path, processes, ros_env, tmp_path, monkeypatch) -> None:
+    assert sorted(p.name for p in (prefix / 'lib' / 'wip_control').iterdir()
+                  if p.name in setup_executables()) == sorted(setup_executables())
+    assert set(graph.EXECUTABLES) == setup_executables()
+    env = dict(ros_env, AMENT_PREFIX_PATH=f'{prefix}{os.pathsep}{ros_env["AMENT_PREFIX_PATH"]}')
+    env.pop('PYTHONPATH', None)
+    if site.name == 'site-packages' and 'install' in site.parts:  # colcon: source setup.sh
+        env['PYTHONPATH'] = str(site)
+    params = graph.write_params(load_config(PAPER), tmp_path / 'params.yaml')
+    started = {}
+    for exe in NODES:
+        path = ros2_run_path(prefix, exe, monkeypatch)
+        started[exe] = processes.start(exe, [str(path), *graph.ros_arguments(exe, str(params))],
+                                       env=env)
+    for exe, managed in started.items():
+        wait_for(lambda m=managed: 'configuration:' in m.errors() or m.proc.poll() is not None,
+                 60, f'{exe} to start')
+        assert managed.proc.poll() is None, managed.errors()[-2000:]
+    for exe, managed in started.items():
+        managed.proc.send_signal(signal.SIGINT)
+        assert wait_exit(managed.proc, 30, f'{exe} to stop') == 0, managed.errors()[-2000:]
+    for exe in HELP:
+        proc = subprocess.run([str(ros2_run_path(prefix, exe, monkeypatch)), '--help'],
+                              env=env, capture_output=True, text=True, timeout=60)
+        assert proc.returncode == 0 and 'usage' in proc.stdout.lower(), proc.stderr
+    recorder = ros2_run_path(prefix, 'recorder', monkeypatch)
+    ready = tmp_path / 'ready.json'
+    managed = processes.start('recorder', [str(recorder), '--ros-args', '-p',
+                                           f'output:={tmp_path / "bag"}', '-p',
+                                           f'ready_file:={ready}'], env=env)
+    wait_for(lambda: ready.exists() or managed.proc.poll() is not None, 60, 'the recorder')
+    managed.proc.send_signal(signal.SIGINT)
+    assert wait_exit(managed.proc, 30, 'recorder to stop') == 0, managed.errors()[-2000:]
+
+
+@pytest.mark.timeout(400)
+def test_every_executable_runs_from_a_colcon_install_tree(colcon_install, processes, ros_env,
+                                                          tmp_path, monkeypatch):
+    check_install(*colcon_install, processes, ros_env, tmp_path, monkeypatch)
+
+
+@pytest.mark.timeout(400)
+def test_every_executable_runs_after_a_pip_install(pip_install, processes, ros_env, tmp_path,
+                                                   monkeypatch):
+    prefix, site = pip_install
+    assert (prefix / 'bin' / 'plant').is_file()  # console scripts where pip puts them
+    check_install(prefix, site, processes, ros_env, tmp_path, monkeypatch)

@@ -1,0 +1,120 @@
+"""Message codecs of ``ros_io`` (no processes): the serialized templates produce exactly the
+bytes rclpy serializes, decode any valid message (also ones that do not fit the template) and
+reject malformed ones with a reason."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from wip_control import ros_io
+from wip_control.kinematics import Measurement
+from wip_control.layouts import ARRAY_LAYOUTS, JOINT_NAMES, WHEEL_TORQUE_LAYOUT
+
+MEAS = Measurement(0.1, -0.2, 1.5, -2.5, 0.03, -0.4, 7.0, -8.0)
+
+
+def assert_same_but_padding(ours: bytes, msg) -> None:
+    """``ours`` equals rclpy's serialization of ``msg`` except in alignment padding, which Fast
+    CDR leaves uninitialised and the templates zero."""
+    theirs = bytearray(serialize_message(msg))
+    mine = bytearray(ours)
+    assert len(mine) == len(theirs)
+    pads = ros_io._padding(msg)
+    assert pads, 'these messages do have padding'
+    for start, end in pads:
+        assert mine[start:end] == bytes(end - start)
+        theirs[start:end] = bytes(end - start)
+    assert mine == theirs
+
+
+@pytest.mark.parametrize('topic', sorted(ARRAY_LAYOUTS))
+def test_array_template_bytes_equal_rclpy_serialization(topic):
+    layout = ARRAY_LAYOUTS[topic]
+    codec = ros_io.ArrayCodec(layout)
+    values = [math.pi * (i + 1) for i in range(len(layout))]
+    data = codec.encode(values)
+    msg = deserialize_message(data, Float64MultiArray)
+    assert list(msg.data) == values
+    assert [d.label for d in msg.layout.dim] == list(layout.labels)
+    assert_same_but_padding(data, msg)
+    assert codec.decode(data) == tuple(values)
+    assert codec.decode(serialize_message(msg)) == tuple(values)  # rclpy's bytes match too
+
+
+def test_array_decode_falls_back_and_rejects_with_reasons():
+    codec = ros_io.ArrayCodec(WHEEL_TORQUE_LAYOUT)
+    msg = codec.message([1.0, 2.0, 3.0])
+    msg.layout.dim[0].stride = 7  # a different (valid) layout encoding: not the template
+    assert codec.decode(serialize_message(msg)) == (1.0, 2.0, 3.0)
+    msg.data = [1.0, math.nan, 3.0]
+    with pytest.raises(ros_io.InputError, match=r'non-finite value in .*tau_left'):
+        codec.decode(serialize_message(msg))
+    assert codec.decode(serialize_message(msg), finite=False)[0] == 1.0
+    msg.data = [1.0, 2.0]
+    with pytest.raises(ros_io.InputError, match='2 elements, expected 3'):
+        codec.decode(serialize_message(msg))
+    msg.layout.dim[1].label = 'torque [N*m]'
+    msg.data = [1.0, 2.0, 3.0]
+    with pytest.raises(ros_io.InputError, match='labels'):
+        codec.decode(serialize_message(msg))
+
+
+def test_joint_state_round_trip_and_any_joint_order():
+    codec = ros_io.JointStateCodec()
+    t_ns = 12 * 10**9 + 345
+    data = codec.encode(t_ns, MEAS)
+    msg = deserialize_message(data, JointState)
+    assert list(msg.name) == list(JOINT_NAMES)
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (12, 345)
+    assert_same_but_padding(data, msg)
+    assert codec.decode(data) == (t_ns, MEAS)
+    order = [2, 0, 1]
+    msg.name = [msg.name[i] for i in order]
+    msg.position = [msg.position[i] for i in order]
+    msg.velocity = [msg.velocity[i] for i in order]
+    msg.effort = []  # effort is optional
+    t, m = codec.decode(serialize_message(msg))
+    assert t == t_ns and m == MEAS._replace(effort_l=0.0, effort_r=0.0)
+
+
+@pytest.mark.parametrize('change, reason', [
+    (lambda m: setattr(m, 'name', ['a', 'right_wheel_joint', 'tilt_joint']), 'unknown'),
+    (lambda m: setattr(m, 'name', ['left_wheel_joint', 'right_wheel_joint']), 'missing'),
+    (lambda m: setattr(m, 'position', [0.0, 0.0]), 'positions'),
+    (lambda m: setattr(m, 'velocity', [0.0, math.inf, 0.0]), 'non-finite'),
+])
+def test_joint_state_rejections_name_the_problem(change, reason):
+    codec = ros_io.JointStateCodec()
+    msg = deserialize_message(codec.encode(10, MEAS), JointState)
+    change(msg)
+    with pytest.raises(ros_io.InputError, match=reason):
+        codec.decode(serialize_message(msg))
+
+
+def test_odometry_and_clock_round_trip():
+    odom = ros_io.OdometryCodec()
+    t, x, y, yaw, v, w = odom.decode(odom.encode(5, 1.0, -2.0, -3.0, 0.25, -0.05))
+    assert (t, x, y, v, w) == (5, 1.0, -2.0, 0.25, -0.05)
+    assert yaw == pytest.approx(-3.0, abs=1e-15)
+    clock = ros_io.ClockCodec()
+    assert clock.decode(clock.encode(3 * 10**9 + 7)) == 3 * 10**9 + 7
+
+
+def test_periodic_reanchors_after_an_overrun_and_a_clock_jump():
+    now = [0.0]
+    calls = []
+    task = ros_io.Periodic(1.0, calls.append, lambda: now[0])
+    now[0] = 1.2
+    task.poll()
+    assert calls == [pytest.approx(0.2)] and task.due == 2.0
+    now[0] = 5.5  # 3.5 periods late: one call, then a new schedule from now
+    task.poll()
+    assert len(calls) == 2 and task.due == 6.5
+    now[0] = 0.1  # the sim clock went back (a new run)
+    task.poll()
+    assert len(calls) == 2 and task.due == pytest.approx(1.1)
