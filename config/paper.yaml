@@ -1,12 +1,12 @@
 # The paper's Section VI scenario, faithful (Yang, Li & Li, IEEE TSMC-B 2013).
 #
 # A valid ROS 2 --params-file: one section per node (ros__parameters), nested maps are dotted
-# parameter names. `wip-paper`, `wip-bringup` and launch/wip.launch.py read the same file.
+# parameter names; `/**/<node>` keys reach the node in any namespace (the stack runs in /wip). `wip-paper`, `wip-bringup` and launch/wip.launch.py read the same file.
 # Values marked [paper] are printed in the paper; [choice] marks a value the paper leaves open,
 # with the reason. Corrections of typesetting errors are in the README ("Reproducing the paper").
 # Floats keep a decimal point: ROS types parameters from the YAML (15 would be an integer).
 
-plant:
+/**/plant:
   ros__parameters:
     vehicle:                  # [paper] Section VI; formulas of eq 17 as printed
       M: 15.0                 # kg, platform + pendulum
@@ -43,7 +43,7 @@ plant:
     lockstep_timeout: 1.0     # s wall, wait for each torque before counting a miss
     start_timeout: 30.0       # s wall, wait for the graph before the first step
 
-trajectory_generator:
+/**/trajectory_generator:
   ros__parameters:
     agict:
       neurons: 65             # [paper] l = 65
@@ -72,7 +72,7 @@ trajectory_generator:
     geometry: {R: 0.5, d: 1.0}
     cmd_timeout: 0.5          # s (sim time), DESIGN.md
 
-reference_model:
+/**/reference_model:
   ros__parameters:
     lqr:
       q: [5.0, 10.0]          # [paper] Q = diag[5, 10] (yaw, tilt)
@@ -84,7 +84,7 @@ reference_model:
       after_tf: restart       # [choice] the run (5 s) outlasts the horizon: a new 3 s window
       grid_step: 0.001        # s, table of P(t), N(t) (cubic Hermite in between)
 
-adaptive_controller:
+/**/adaptive_controller:
   ros__parameters:
     adaptive:
       K: [40.0, 50.0]                 # [paper] K = diag[40, 50]
@@ -103,7 +103,7 @@ adaptive_controller:
       tilt_limit: 1.2         # rad, fault latch (zero torque)
       state_timeout: 0.1      # s
 
-baseline_controller:
+/**/baseline_controller:
   ros__parameters:
     baseline:
       k11: 12.0               # [paper]
@@ -134,7 +134,7 @@ baseline_controller:
       tilt_limit: 1.2
       state_timeout: 0.1
 
-command:
+/**/command:
   ros__parameters:
     profile:                  # [paper] zeta2d_dot = 0, zeta1d = -0.05 t
       times: [0.0]

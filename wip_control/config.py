@@ -393,10 +393,12 @@ def parse_override(text: str) -> tuple[str, str, Any]:
 
 
 def load_config(path: str | Path | None = None, scenario: str | None = None,
-                overrides: list[str] | tuple[str, ...] = ()) -> StackConfig:
+                overrides: list[str] | tuple[str, ...] = (), strict: bool = True) -> StackConfig:
     """Resolved configuration: file sections, then the scenario overlay, then overrides.
 
-    ``path=None`` gives the built-in defaults (the paper's values).
+    ``path=None`` gives the built-in defaults (the paper's values). ``strict=False`` ignores
+    parameters no config dataclass defines (node-level ROS parameters such as the plant's
+    ``autostart`` in a recorded run's parameters); values of known ones are still validated.
     """
     nodes: dict[str, dict[str, Any]] = {n: {} for n in NODE_CONFIGS}
     scenarios: dict[str, Any] = {}
@@ -419,7 +421,7 @@ def load_config(path: str | Path | None = None, scenario: str | None = None,
         nodes[node][param] = value
     built = {}
     for node, cls in NODE_CONFIGS.items():
-        built[node] = build(cls, nodes[node], f'{node}.')
+        built[node] = build(cls, nodes[node], f'{node}.', strict)
     return StackConfig(**built, scenario=scenario or '', source=str(path or ''))
 
 
