@@ -28,14 +28,48 @@ Weight law (eq 77) with sigma modification::
 
 with ``P_W`` from ``A_m^T P_W + P_W A_m = -Q_W`` (eq 79, ``A_m = [[0, 1], [-k1, -k2]]``).
 
-``law='stabilized'`` (the working configuration, README "Beyond the paper") adds a linear
-stabilising term designed on the linearised cascade (forward dynamics + tilt reference +
-reference-model lag) and bounds the HONN term: ``v = -K_s x_s + clip(W_hat^T S, +-honn_limit)``.
+``law='stabilized'`` (the working configuration, README "Beyond the paper"): a linear
+stabilising term designed by LQR on the linearised cascade (forward dynamics + tilt reference +
+reference-model lag, :mod:`wip_control.design`), a feed-forward along the cascade's flat output
+and a bounded HONN that learns the residual::
+
+    zeta3d_ddot = -K_s x_s + clip(W_hat^T S, +-honn_limit)    (the generator output v of eq 69)
+    x_s = [clip(s - x_r + beta alpha_r, +-x_err_limit), v - v_r + beta alpha_r_dot,  (v: speed)
+           zeta3d - alpha_r, zeta3d_dot - alpha_r_dot, alpha - alpha_r, alpha_dot - alpha_r_dot]
+    alpha_r = k_a a_r,  alpha_r_dot = k_a j_r
+    W_hat_dot = Gamma_W (S(z) (c . x_s) - sigma W_hat)
+
+The linearised forward dynamics ``v_dot = g alpha - beta alpha_ddot`` have the flat output
+``y = s + beta alpha`` (``y_ddot = g alpha``), so a reference ``y_r = x_r`` with acceleration
+``a_r`` and jerk ``j_r`` is followed exactly by ``alpha_r = a_r / g`` and ``s_r = x_r - beta
+alpha_r`` (the snap term is neglected); ``k_a = accel_to_tilt`` (1/g) and ``beta = flat_length``
+(``(M L^2 + I_M)/(M L)``, nominal) are design values. ``c = honn_error_weights = -P_s B_s`` from
+the cascade's Riccati solution (the Lyapunov-consistent direction; eq 77's ``P_W [0, 1]^T`` only
+sees the immediate, non-minimum-phase effect of ``v`` on the forward velocity).
+
+With a finite ``ref_jerk_limit`` the forward reference is not eq 70 but a jerk-limited tracker of
+the shaped velocity ``v_d`` (one more state ``a_r``, appended after the weights)::
+
+    e = v_d - v_r,   a_t = sgn(e) min(ref_gains[0] |e|, sqrt(j_max |e|), ref_accel_limit)
+    j_r = clip(ref_gains[1] (a_t - a_r), +-j_max),   x_r_dot = v_r,  v_r_dot = a_r,  a_r_dot = j_r
+
+(the square root brakes the acceleration in time to reach ``v_d``: the curve ``sqrt(2 j |e|)``
+is exact for jerk ``j``; braking on half the bound leaves the tracker the margin to follow it
+without overshoot; ``ref_gains[1] = 4 ref_gains[0]`` is critically damped). Bounded jerk
+bounds the inherent non-minimum-phase dip of the velocity, ``beta j_max / g``. ``zeta3d_ddot``
+is then bounded to ``+-tilt_acc_limit`` and kept inside ``|zeta3d| <= tilt_limit`` by a
+critically damped wall of bandwidth ``tilt_limit_bandwidth``::
+
+    -w^2 (zeta3d + L) - 2 w zeta3d_dot <= v <= -w^2 (zeta3d - L) - 2 w zeta3d_dot
+
+which is inactive away from the limit and brings the reference to rest at it without overshoot.
+The paper law ignores every stabilized-law parameter (its tilt limit, when finite, is the simple
+stop of the original implementation).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from itertools import combinations_with_replacement
 import math
 from typing import NamedTuple
@@ -134,13 +168,32 @@ class AGICTParams:
     law : str
         ``'paper'`` (eq 74) or ``'stabilized'``.
     K_s : 6 floats
-        Stabilising gain on ``[x - x_r... ]``, see :data:`STABILIZED_STATE` (stabilized law).
+        Stabilising gain on ``x_s`` (order of :data:`STABILIZED_STATE`; stabilized law), with
+        units rad/s^2 per m, per m/s, per rad, per rad/s, per rad, per rad/s.
     honn_limit : float
         Bound on the HONN term in the stabilized law, rad/s^2.
     tilt_limit : float
         Bound on the generated tilt reference, rad (inf: off).
     tilt_acc_limit : float
         Bound on ``zeta3d_ddot``, rad/s^2 (inf: off).
+    honn_error_weights : 6 floats
+        ``c`` of the stabilized weight law ``W_hat_dot = Gamma_W (S (c . x_s) - sigma W_hat)``
+        (``-P_s B_s`` of the design; zeros: the weights only decay).
+    x_err_limit : float
+        Bound on the position error ``s - x_r`` that the stabilized law feeds back, m (inf: off);
+        limits the catch-up after a saturation (anti-windup).
+    accel_to_tilt : float
+        Tilt that holds a unit reference acceleration, rad per m/s^2 (1/g; 0: no feed-forward).
+    tilt_limit_bandwidth : float
+        Bandwidth ``w`` of the stabilized law's tilt-limit wall, rad/s.
+    flat_length : float
+        ``beta`` of the flat-output feed-forward, m (``(M L^2 + I_M)/(M L)``; 0: tilt only).
+    ref_jerk_limit : float
+        Jerk bound of the stabilized law's forward reference, m/s^3 (inf: eq 70).
+    ref_accel_limit : float
+        Acceleration bound of the jerk-limited forward reference, m/s^2.
+    ref_gains : 2 floats
+        Velocity (1/s) and acceleration (1/s) gains of the jerk-limited forward reference.
     """
 
     neurons: int = 65
@@ -159,6 +212,14 @@ class AGICTParams:
     honn_limit: float = math.inf
     tilt_limit: float = math.inf
     tilt_acc_limit: float = math.inf
+    honn_error_weights: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    x_err_limit: float = math.inf
+    accel_to_tilt: float = 0.0
+    tilt_limit_bandwidth: float = 5.0
+    flat_length: float = 0.0
+    ref_jerk_limit: float = math.inf
+    ref_accel_limit: float = 0.5
+    ref_gains: tuple[float, float] = (2.0, 8.0)
 
     def __post_init__(self) -> None:
         if not isinstance(self.neurons, int) or isinstance(self.neurons, bool) \
@@ -187,10 +248,36 @@ class AGICTParams:
                              f'({", ".join(STABILIZED_STATE)}), got {self.K_s!r}')
         object.__setattr__(self, 'K_s', tuple(
             _finite(f'agict.K_s[{i}]', v) for i, v in enumerate(self.K_s)))
-        for name in ('honn_limit', 'tilt_limit', 'tilt_acc_limit'):
+        for name in ('honn_limit', 'tilt_limit', 'tilt_acc_limit', 'x_err_limit'):
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or math.isnan(v) or v <= 0.0:
                 raise ValueError(f'agict.{name} must be > 0 (inf: off), got {v!r}')
+        if not isinstance(self.honn_error_weights, (list, tuple)) or \
+                len(self.honn_error_weights) != len(STABILIZED_STATE):
+            raise ValueError(f'agict.honn_error_weights must be a list of '
+                             f'{len(STABILIZED_STATE)} numbers, got {self.honn_error_weights!r}')
+        object.__setattr__(self, 'honn_error_weights', tuple(
+            _finite(f'agict.honn_error_weights[{i}]', v)
+            for i, v in enumerate(self.honn_error_weights)))
+        _finite('agict.accel_to_tilt', self.accel_to_tilt, 0.0)
+        _finite('agict.tilt_limit_bandwidth', self.tilt_limit_bandwidth, 0.0, strict=True)
+        _finite('agict.flat_length', self.flat_length, 0.0)
+        if not isinstance(self.ref_jerk_limit, (int, float)) or math.isnan(self.ref_jerk_limit) \
+                or self.ref_jerk_limit <= 0.0:
+            raise ValueError(f'agict.ref_jerk_limit must be > 0 (inf: off), '
+                             f'got {self.ref_jerk_limit!r}')
+        _finite('agict.ref_accel_limit', self.ref_accel_limit, 0.0, strict=True)
+        if not isinstance(self.ref_gains, (list, tuple)) or len(self.ref_gains) != 2:
+            raise ValueError('agict.ref_gains must be a list of 2 numbers, '
+                             f'got {self.ref_gains!r}')
+        object.__setattr__(self, 'ref_gains', tuple(
+            _finite(f'agict.ref_gains[{i}]', v, 0.0, strict=True)
+            for i, v in enumerate(self.ref_gains)))
+
+    @property
+    def jerk_limited(self) -> bool:
+        """The stabilized law with the jerk-limited forward reference (one more state)."""
+        return self.law == 'stabilized' and math.isfinite(self.ref_jerk_limit)
 
 
 def lyapunov_P_W(k1: float, k2: float, Q_W: tuple[float, float]) -> np.ndarray:
@@ -221,14 +308,16 @@ class AGICTOutput(NamedTuple):
     state_dot: np.ndarray
 
 
-# Generator state: [varphi_1, varphi_2, phi_1r, phi_2r, W_hat (l)].
+# Generator state: [varphi_1, varphi_2, phi_1r, phi_2r, W_hat (l)] (+ [a_r] when jerk limited).
 def initial_state(p: AGICTParams, s0: float, v0: float, tilt0: float = 0.0,
                   tilt_rate0: float = 0.0) -> np.ndarray:
     """Initial generator state: tilt reference at ``tilt0``, forward reference model at the
-    plant's initial ``(s0, v0)`` (so ``phi_tilde(0) = 0``), weights ``+-w0_magnitude``."""
+    plant's initial ``(s0, v0)`` (so ``phi_tilde(0) = 0``), weights ``+-w0_magnitude``, and a zero
+    reference acceleration for the jerk-limited reference."""
     rng = np.random.default_rng(p.seed)
     w0 = p.w0_magnitude * rng.choice((-1.0, 1.0), size=p.neurons)
-    return np.concatenate([[tilt0, tilt_rate0, s0, v0], w0])
+    extra = [0.0] if p.jerk_limited else []
+    return np.concatenate([[tilt0, tilt_rate0, s0, v0], w0, extra])
 
 
 class AGICT:
@@ -241,6 +330,7 @@ class AGICT:
         self.P_W = lyapunov_P_W(params.k1, params.k2, params.Q_W)
         self._pw2 = self.P_W[:, 1].copy()  # P_W [0, 1]^T
         self._Ks = np.asarray(params.K_s, dtype=float)
+        self._c = np.asarray(params.honn_error_weights, dtype=float)
         self.state: np.ndarray | None = None
         self._t_prev: float | None = None
         self._dot_prev: np.ndarray | None = None
@@ -266,17 +356,15 @@ class AGICT:
             Measured tilt (rad) and rate (rad/s), used only by the stabilized law.
         """
         p = self.params
+        if p.law == 'stabilized':
+            return self._stabilized(state, desired, s, v, tilt, tilt_rate)
         tilt_d, tilt_rate_d, x_r, v_r = state[0], state[1], state[2], state[3]
         W = state[4:]
         zin = np.array([desired.x_d, desired.v_d, s, v, tilt_d, tilt_rate_d])
         S = self.basis(zin)
         honn = float(W @ S)
-        if p.law == 'stabilized':
-            honn = min(max(honn, -p.honn_limit), p.honn_limit)
-            xs = np.array([s - x_r, v - v_r, tilt_d, tilt_rate_d, tilt, tilt_rate])
-            linear = -float(self._Ks @ xs)
-        else:
-            linear = 0.0
+        x_r_ddot = -p.k1 * (x_r - desired.x_d) - p.k2 * (v_r - desired.v_d) + desired.a_d
+        linear = 0.0
         acc = linear + honn
         acc = min(max(acc, -p.tilt_acc_limit), p.tilt_acc_limit)
         if math.isfinite(p.tilt_limit):
@@ -288,8 +376,60 @@ class AGICT:
         e2 = v - v_r
         gain = e1 * self._pw2[0] + e2 * self._pw2[1]  # phi_tilde^T P_W [0, 1]^T
         W_dot = p.gamma_w * (S * gain - p.sigma * W)
-        x_r_ddot = -p.k1 * (x_r - desired.x_d) - p.k2 * (v_r - desired.v_d) + desired.a_d
         state_dot = np.concatenate([[tilt_rate_d, acc, v_r, x_r_ddot], W_dot])
+        return AGICTOutput(tilt_d, tilt_rate_d, acc, x_r, v_r, honn, linear,
+                           float(np.linalg.norm(W)), state_dot)
+
+    def forward_reference(self, state: np.ndarray,
+                          desired: DesiredForward) -> tuple[float, float]:
+        """``(a_r, j_r)``: acceleration (m/s^2) and jerk (m/s^3) of the forward reference
+        (eq 70, whose jerk is taken as 0, or the jerk-limited tracker)."""
+        p = self.params
+        x_r, v_r = state[2], state[3]
+        if not p.jerk_limited:
+            return (-p.k1 * (x_r - desired.x_d) - p.k2 * (v_r - desired.v_d) + desired.a_d,
+                    0.0)
+        a_r = float(state[-1])
+        e = desired.v_d - v_r
+        j_max = p.ref_jerk_limit
+        mag = min(p.ref_gains[0] * abs(e), math.sqrt(j_max * abs(e)), p.ref_accel_limit)
+        a_t = mag if e > 0.0 else -mag
+        j_r = min(max(p.ref_gains[1] * (a_t - a_r), -j_max), j_max)
+        return a_r, j_r
+
+    def stabilized_state(self, state: np.ndarray, a_r: float, j_r: float, s: float, v: float,
+                         tilt: float, tilt_rate: float) -> np.ndarray:
+        """``x_s`` of the stabilized law (module docstring; order :data:`STABILIZED_STATE`)."""
+        p = self.params
+        alpha_r = p.accel_to_tilt * a_r
+        alpha_r_dot = p.accel_to_tilt * j_r
+        beta = p.flat_length
+        e_s = min(max(s - state[2] + beta * alpha_r, -p.x_err_limit), p.x_err_limit)
+        return np.array([e_s, v - state[3] + beta * alpha_r_dot, state[0] - alpha_r,
+                         state[1] - alpha_r_dot, tilt - alpha_r, tilt_rate - alpha_r_dot])
+
+    def _stabilized(self, state: np.ndarray, desired: DesiredForward, s: float, v: float,
+                    tilt: float, tilt_rate: float) -> AGICTOutput:
+        """The stabilized law (module docstring): linear term + bounded HONN, limits."""
+        p = self.params
+        tilt_d, tilt_rate_d, x_r, v_r = state[0], state[1], state[2], state[3]
+        W = state[4:4 + p.neurons]
+        S = self.basis(np.array([desired.x_d, desired.v_d, s, v, tilt_d, tilt_rate_d]))
+        honn = min(max(float(W @ S), -p.honn_limit), p.honn_limit)
+        a_r, j_r = self.forward_reference(state, desired)
+        xs = self.stabilized_state(state, a_r, j_r, s, v, tilt, tilt_rate)
+        linear = -float(self._Ks @ xs)
+        acc = linear + honn
+        acc = min(max(acc, -p.tilt_acc_limit), p.tilt_acc_limit)
+        if math.isfinite(p.tilt_limit):
+            w = p.tilt_limit_bandwidth
+            damping = 2.0 * w * tilt_rate_d
+            upper = -w * w * (tilt_d - p.tilt_limit) - damping
+            lower = -w * w * (tilt_d + p.tilt_limit) - damping
+            acc = min(max(acc, lower), upper)
+        W_dot = p.gamma_w * (S * float(self._c @ xs) - p.sigma * W)
+        extra = [j_r] if p.jerk_limited else []
+        state_dot = np.concatenate([[tilt_rate_d, acc, v_r, a_r], W_dot, extra])
         return AGICTOutput(tilt_d, tilt_rate_d, acc, x_r, v_r, honn, linear,
                            float(np.linalg.norm(W)), state_dot)
 

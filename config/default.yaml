@@ -1,0 +1,207 @@
+# The working stack: the paper's structure (LQR reference model for yaw and tilt, adaptive
+# variable-structure torque controller, tilt reference generated to drive the forward velocity,
+# HONN for what the model does not know) with the changes that make it work on long runs, with
+# +-50 % mass and inertia errors and the Section VI disturbances. README "Beyond the paper" gives
+# the analysis; `python -m wip_control.design` reprints the gains and eigenvalues below.
+#
+# Same format as config/paper.yaml (a ROS 2 --params-file; `wip-paper --config`, bringup and
+# launch read it). [paper] = value of Section VI kept; [changed] = differs from paper.yaml, with
+# the reason. Floats keep a decimal point (ROS types parameters from the YAML).
+#
+#   wip-paper --config config/default.yaml --scenario sequence_60s   # the 60 s command sequence
+#   wip-paper --config config/default.yaml --scenario paper          # Section VI, 5 s
+#   wip-sweep -n 200                                                 # Monte-Carlo, +-50 %
+
+/**/plant:
+  ros__parameters:
+    vehicle:                  # [paper] the Section VI vehicle, eq 17 as printed
+      M: 15.0
+      m: 2.0
+      I_w: 1.0
+      I_M: 20.0
+      L: 1.0
+      d: 1.0
+      R: 0.5
+      g: 9.81
+      inertia_convention: printed
+    disturbance:              # [paper] Section VI disturbances, always on
+      d_v1: {amplitude: 0.3, frequency: 2.0, phase: 1.5707963267948966}
+      d_v2: {amplitude: 0.3, frequency: 0.5, phase: 0.0}
+      d_v3: {amplitude: 0.3, frequency: 1.0, phase: 0.0}
+      d_alpha: {amplitude: 0.5, frequency: 1.0, phase: 0.0}
+      scale: 1.0
+    initial:                  # [changed] at rest, heading 0 (the paper scenario below restores
+      yaw: 0.0                # its -3 rad and 0.084 m/s)
+      s: 0.0
+      tilt: 0.0
+      omega: 0.0
+      v: 0.0
+      tilt_rate: 0.0
+      x: 0.0
+      y: 0.0
+    sim:
+      control_period: 0.001   # s; 1 kHz, with boundary_width below (Tc K / (m eps) <= 0.5)
+      substeps: 1
+      duration: 60.0          # s
+      pacing: lockstep
+      fall_tilt: 1.2
+      continuous_step: 0.0
+    lockstep_timeout: 1.0
+    start_timeout: 30.0
+
+/**/trajectory_generator:
+  ros__parameters:
+    agict:
+      neurons: 65             # [paper] HONN, now a bounded residual learner
+      max_order: 3
+      # [changed] tanh(z / scale): the positions (x_d, s) are divided by 1000 m, so the
+      # translation-invariant dynamics see no position features; velocities by 0.5 m/s, the tilt
+      # reference by 0.05 rad (its limit) and its rate by 0.05 rad/s.
+      input_scale: [1000.0, 0.5, 1000.0, 0.5, 0.05, 0.05]
+      normalize: true         # [changed] S^T S <= 1 (Lemma 1), so gamma_w sets the rate
+      k1: 1.0                 # eq 70 gains (unused: the jerk-limited reference replaces eq 70)
+      k2: 2.0
+      gamma_w: 20.0           # [changed] learning rate of the stabilized weight law
+      sigma: 0.05             # [paper] sigma modification
+      Q_W: [1.0, 1.0]         # eq 79 (unused by the stabilized law)
+      w0_magnitude: 0.05      # [paper]
+      seed: 0
+      law: stabilized         # [changed] v = -K_s x_s + clip(W^T S): README "Beyond the paper"
+      # LQR on the linearised cascade (forward dynamics + tilt reference + tilt reference model),
+      # weights q = [0.1, 10, 100, 1, 1000, 1] on x_s = [s - x_r, v - v_r, zeta3d, zeta3d_dot,
+      # alpha, alpha_dot], r = 1 on zeta3d_ddot (wip_control.design.DEFAULT_WEIGHTS). Cascade
+      # eigenvalues -0.101, -0.605, -0.828, -3.16+-3.97j, -3.90 (1/s); the linearised code is
+      # stable on all 16 corners of +-50 % (test_design.py).
+      K_s: [0.316228, 3.697144, 6.077083, 9.119856, 50.830756, 21.92287]
+      honn_limit: 0.1         # rad/s^2: |W^T S| bound, < K_s[0] x_err_limit = 0.16 (a HONN bias
+                              # can never outweigh the position feedback)
+      tilt_limit: 0.05        # rad: holding it costs (d22/d23) M g L 0.05 = 88 N (132 N on the
+                              # heaviest +-50 % plant) of the 400 N switching gain
+      tilt_acc_limit: 0.5     # rad/s^2 (the linear term peaks near 0.3 in the 60 s sequence)
+      honn_error_weights: [-0.316228, -3.697144, -6.077083, -9.119856, -50.830756, -21.92287]
+                              # -P_s B_s of the design: the Lyapunov-consistent weight law
+      x_err_limit: 0.5        # m: bounded position-error feedback (anti-windup after a push)
+      accel_to_tilt: 0.10193679918450561   # 1/g: the tilt that holds a reference acceleration
+      tilt_limit_bandwidth: 5.0            # rad/s: critically damped wall at the tilt limit
+      flat_length: 2.3333333333333335      # m: beta = (M L^2 + I_M)/(M L), flat output s + beta alpha
+      ref_jerk_limit: 0.2     # m/s^3: bounds the non-minimum-phase dip to beta j / g = 0.05 m/s
+      ref_accel_limit: 0.25   # m/s^2: = shaping.accel_limit
+      ref_gains: [2.0, 8.0]   # 1/s: critically damped (8 = 4 x 2) tracking of the shaped v_d
+    shaping:
+      enabled: true           # [changed] rate-limited commands (a step would saturate the tilt)
+      time_constant: 0.1      # s
+      accel_limit: 0.25       # m/s^2: needs tilt 0.025 rad, 45 N of forward force (d22 a)
+      yaw_accel_limit: 0.5    # rad/s^2: 21 N*m of yaw moment (d11 = 42 kg*m^2)
+      stale_accel: 0.5
+      yaw0: 0.0               # desired heading starts at the vehicle's (initial.yaw)
+    geometry: {R: 0.5, d: 1.0}
+    cmd_timeout: 0.5
+
+/**/reference_model:
+  ros__parameters:
+    lqr:
+      # [changed] faster and overdamped, as Section IV-B asks: q_rate >= 2 sqrt(q M_d) per
+      # channel (yaw 54.8, tilt 49.0). Poles: yaw -1.09, -1.68; tilt -1.00, -1.63 (1/s).
+      q: [50.0, 40.0]
+      q_rate: [60.0, 55.0]
+      M_d: [15.0, 15.0]       # [paper]
+      t0: 0.0
+      tf: 3.0
+      horizon_mode: algebraic # [changed] the infinite-horizon limit: constant gains, defined
+      after_tf: algebraic     # for all t (the finite horizon loses its stiffness at tf)
+      grid_step: 0.001
+
+/**/adaptive_controller:
+  ros__parameters:
+    adaptive:
+      # [changed] K2 = 400 N: the worst +-50 % plant (M x0.5, I_M x1.5) needs ~280 N in the 60 s
+      # sequence (m22 = (d22 d33 - d23^2)/d23 = 1240 kg*m there, 403 nominal). K1 = 80 N*m: the
+      # faster yaw model on the heaviest yaw inertia (63 kg*m^2).
+      K: [80.0, 400.0]
+      gamma_theta: [2.0, 2.0, 2.0, 2.0]   # [paper]
+      theta0: [0.27, 0.28, 0.16, 0.25]    # [paper]
+      gamma_z: [1.0, 1.0]
+      switching: tanh
+      # [changed] eps = 8e-3 rad/s: the boundary layer's discrete loop gain Tc K / (m eps) is at
+      # most 0.48 over the +-50 % plants (yaw on d11 = 21, tilt on m22 = 128): below 0.5, so
+      # no period-2 chatter, even with a one-period delay (realtime pacing).
+      boundary_width: 0.008
+      # [changed] eq 50 only grows Theta_hat (Y^T z >= 0): no adaptation inside 2 eps (where
+      # z != 0 by design of the boundary layer), leakage back to theta0, and a cap.
+      theta_deadzone: 0.016
+      theta_leakage: 0.01
+      theta_max: 20.0
+    geometry: {R: 0.5, d: 1.0}
+    safety:
+      torque_limit: 150.0     # [changed] N*m per wheel: K gives at most 0.25 K2 + 0.5 K1 = 140
+      tilt_limit: 1.2
+      state_timeout: 0.1
+
+/**/baseline_controller:
+  ros__parameters:
+    baseline:                 # [paper] the model-based comparison, driven here by the
+      k11: 12.0               # stabilized generator
+      k12: 12.0
+      k31: 12.0
+      k32: 12.0
+      model_error: 0.1
+      model:
+        M: 15.0
+        m: 2.0
+        I_w: 1.0
+        I_M: 20.0
+        L: 1.0
+        d: 1.0
+        R: 0.5
+        g: 9.81
+        inertia_convention: printed
+      compensate_disturbance: true
+      disturbance:
+        d_v1: {amplitude: 0.3, frequency: 2.0, phase: 1.5707963267948966}
+        d_v2: {amplitude: 0.3, frequency: 0.5, phase: 0.0}
+        d_v3: {amplitude: 0.3, frequency: 1.0, phase: 0.0}
+        d_alpha: {amplitude: 0.5, frequency: 1.0, phase: 0.0}
+        scale: 1.0
+    geometry: {R: 0.5, d: 1.0}
+    safety:
+      torque_limit: .inf
+      tilt_limit: 1.2
+      state_timeout: 0.1
+
+/**/command:
+  ros__parameters:
+    profile:                  # stand still (drive it with cmd_vel, or pick a scenario)
+      times: [0.0]
+      v: [0.0]
+      omega: [0.0]
+      interpolation: step
+    publish_period: 0.02
+
+scenarios:
+  ros__parameters:
+    sequence_60s:
+      description: 60 s, forward velocity 0 -> 0.5 -> 0 -> -0.3 -> 0 m/s and yaw rate steps of
+        +-0.3 rad/s (turning at speed, in place and reversing), Section VI disturbances
+      command:
+        profile:
+          times: [0.0, 2.0, 10.0, 16.0, 20.0, 26.0, 32.0, 34.0, 42.0, 46.0, 48.0, 52.0, 56.0]
+          v: [0.0, 0.5, 0.5, 0.5, 0.0, 0.0, 0.0, -0.3, -0.3, -0.3, 0.0, 0.0, 0.0]
+          omega: [0.0, 0.0, 0.3, 0.0, 0.0, -0.3, 0.0, 0.0, 0.3, 0.0, 0.0, -0.3, 0.0]
+          interpolation: step
+    paper:
+      description: Section VI, 5 s (yaw -3 rad, v 0.084 m/s, desired yaw rate -0.05 rad/s),
+        the desired heading starting at the vehicle's
+      plant:
+        initial: {yaw: -3.0, v: 0.084}
+        sim: {duration: 5.0}
+      trajectory_generator:
+        shaping: {yaw0: -3.0}
+      command:
+        profile: {times: [0.0], v: [0.0], omega: [-0.05], interpolation: step}
+    paper_yaw_error:
+      description: Section VI, 5 s, with the literal 3 rad heading error (desired yaw from 0)
+      plant:
+        initial: {yaw: -3.0, v: 0.084}
+        sim: {duration: 5.0}
+      command:
+        profile: {times: [0.0], v: [0.0], omega: [-0.05], interpolation: step}

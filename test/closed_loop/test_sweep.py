@@ -1,0 +1,120 @@
+"""``wip-sweep``: seeded draws, metrics, and identical results on every backend (serial, local
+process pool, local Dask cluster). Tiny N and short runs: the full sweep is in the README."""
+
+import json
+
+import numpy as np
+import pytest
+
+from wip_control.sweep import build_specs, BUILT_IN, draw, execute, main, PARAMETERS, \
+    run_metrics, summarize, SweepSettings, _step_settling
+
+SHORT = SweepSettings(runs=2, spread=0.5, seed=7, duration=0.3)
+
+
+def _strip(results):
+    """Results without the wall time, as JSON text (NaN-safe equality)."""
+    return json.dumps([{k: v for k, v in r.items() if k != 'wall_time'} for r in results],
+                      sort_keys=True)
+
+
+def test_draws_are_reproducible_uniform_and_independent_per_parameter():
+    s = SweepSettings(runs=500, spread=0.5, seed=11)
+    a = np.array([[draw(s, i)[0][n] for n in PARAMETERS] for i in range(500)])
+    b = np.array([[draw(s, i)[0][n] for n in PARAMETERS] for i in range(500)])
+    assert np.array_equal(a, b)
+    assert a.min() >= 0.5 and a.max() <= 1.5
+    # 500 uniform draws on [0.5, 1.5]: mean 1 +- 3 sigma (sigma = 0.289 / sqrt(500) = 0.013).
+    assert np.all(np.abs(a.mean(axis=0) - 1.0) < 0.04)
+    # Independent parameters: sample correlations within +-0.15 (3 sigma = 0.13).
+    corr = np.corrcoef(a.T)
+    assert np.all(np.abs(corr[np.triu_indices(4, 1)]) < 0.15)
+    scaled = SweepSettings(scales=(0.5, 1.5))
+    assert scaled.runs == 2 and draw(scaled, 1)[0] == {n: 1.5 for n in PARAMETERS}
+
+
+def test_every_configuration_sees_the_same_plant_and_disturbance():
+    specs = build_specs(SHORT, [BUILT_IN['stabilized'], BUILT_IN['paper']])
+    assert len(specs) == 4
+    for i in range(2):
+        a, b = [s for s in specs if s.index == i]
+        assert a.cfg.plant == b.cfg.plant and a.cfg.command == b.cfg.command
+        assert a.cfg.trajectory_generator != b.cfg.trajectory_generator
+        assert a.cfg.plant.vehicle.M == pytest.approx(15.0 * a.factors['M'])
+        assert a.cfg.plant.sim.duration == 0.3
+    assert specs[0].phases != specs[2].phases  # phases redrawn per run
+
+
+def test_settling_time_of_each_command_step():
+    t = np.arange(0.0, 10.0, 0.01)
+    cmd = np.where(t < 2.0, 0.0, np.where(t < 6.0, 0.5, 0.0))
+    y = np.where(t < 3.0, 0.0, 0.5)  # reaches the band at t = 3 and never leaves ...
+    y = np.where(t >= 6.5, 0.0, y)   # ... and the second step at t = 6.5
+    steps = _step_settling(t, y, cmd, 0.1, fell=False)
+    assert steps == pytest.approx([1.0, 0.5], abs=1e-9)
+    # A step the response never reaches, and a run that fell during a step.
+    assert _step_settling(t, np.zeros_like(t), cmd, 0.1, fell=False)[0] is None
+    assert _step_settling(t, y, cmd, 0.1, fell=True)[1] is None
+
+
+def test_run_metrics_of_a_synthetic_run():
+    t = np.arange(0.0, 4.0, 0.001)
+    zero = np.zeros_like(t)
+    tau = 2.0 * np.sin(t)
+    sig = {'t': t, 'v': zero + 0.1, 'v_r': zero, 'omega': zero, 'yaw_rate_d': zero,
+           'cmd_v': zero, 'cmd_omega': zero, 'tilt': 0.02 * np.cos(t), 'tau_left': tau,
+           'tau_right': -tau, 'w_norm': zero + 0.4,
+           **{f'theta_hat_{i}': zero + i for i in range(4)}}
+    m = run_metrics(sig, False, float(t[-1]))
+    assert m['v_rms'] == pytest.approx(0.1) and m['w_rms'] == 0.0
+    assert m['tilt_max'] == pytest.approx(0.02) and m['torque_max'] == pytest.approx(2.0, 1e-6)
+    # TV of 2 sin t over [0, 4]: 2 (1 + 1 - sin 4) = 5.51 per wheel, per second: 1.38.
+    assert m['torque_tv'] == pytest.approx(2.0 * (2.0 - np.sin(3.999)) / 3.999, rel=1e-4)
+    assert m['theta_max'] == 3.0 and m['completed']
+    assert np.isnan(m['v_settle'])  # no step in the command
+
+
+@pytest.fixture(scope='module')
+def serial_results():
+    specs = build_specs(SHORT, [BUILT_IN['stabilized'], BUILT_IN['baseline']])
+    return specs, execute(specs, 'serial')
+
+
+def test_process_pool_gives_the_serial_results(serial_results):
+    specs, serial = serial_results
+    assert _strip(execute(specs, 'processes', workers=2)) == _strip(serial)
+
+
+def test_local_dask_cluster_gives_the_serial_results(serial_results):
+    pytest.importorskip('distributed')
+    specs, serial = serial_results
+    assert _strip(execute(specs, 'dask', workers=2)) == _strip(serial)
+
+
+def test_summary_counts_successes_per_configuration(serial_results):
+    _, results = serial_results
+    s = summarize(results)
+    assert list(s) == ['stabilized', 'baseline']
+    assert s['stabilized']['runs'] == 2 and s['stabilized']['success_rate'] == 1.0
+    assert s['stabilized']['v_rms']['n'] == 2
+
+
+def test_command_line_writes_json_markdown_and_png(tmp_path, capsys):
+    out = tmp_path / 'sweep'
+    assert main(['-n', '2', '--duration', '0.2', '--backend', 'serial', '--configuration',
+                 'stabilized', '--configuration', 'lit=paper.yaml,adaptive', '--seed', '3',
+                 '--out', str(out), '--quiet']) == 0
+    doc = json.loads((out / 'sweep.json').read_text())
+    assert doc['settings']['seed'] == 3 and doc['settings']['runs'] == 2
+    assert [r['configuration'] for r in doc['runs']] == ['stabilized', 'lit'] * 2
+    assert all(set(r['factors']) == set(PARAMETERS) for r in doc['runs'])
+    assert doc['summary']['lit']['runs'] == 2
+    md = (out / 'sweep.md').read_text()
+    assert '| stabilized | 2/2 (100.0 %)' in md
+    assert (out / 'sweep.png').stat().st_size > 10_000
+    assert 'runs/s' in capsys.readouterr().out
+
+
+def test_command_line_rejects_an_unknown_configuration(capsys):
+    assert main(['--configuration', 'nonsense', '--quiet']) == 2
+    assert 'unknown configuration' in capsys.readouterr().err
