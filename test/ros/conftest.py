@@ -22,6 +22,7 @@ from wip_control.processes import ProcessGroup, wait_for
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent.parent
 PAPER = REPO / 'config' / 'paper.yaml'
+DEFAULT = REPO / 'config' / 'default.yaml'
 
 
 def bringup_cmd(*args: str) -> list[str]:

@@ -25,7 +25,7 @@ from wip_control.config import load_config
 from wip_control.kinematics import Geometry, measure
 from wip_control.layouts import CONTROLLER_STATE_LAYOUT, TILT_REFERENCE_LAYOUT
 
-from conftest import load_json, PAPER
+from conftest import DEFAULT, load_json, PAPER
 
 TILT_FIELDS = ('yaw_d', 'yaw_rate_d', 'tilt_d', 'tilt_rate_d', 'tilt_acc_d', 'x_d', 'v_d',
                'x_r', 'v_r', 'w_norm')
@@ -33,16 +33,19 @@ CONTROLLER_FIELDS = ('z_yaw', 'z_tilt', 'theta_hat_0', 'theta_hat_1', 'theta_hat
                      'theta_hat_3', 'tau1', 'tau2', 'tau_left', 'tau_right')
 
 
-@pytest.mark.timeout(300)
-@pytest.mark.parametrize('controller', ['adaptive', 'baseline'])
-def test_lockstep_graph_equals_in_process_sampled_loop(run_bringup, controller):
-    code, output, run_dir = run_bringup('--config', str(PAPER), '--controller', controller,
-                                        '--mode', 'lockstep', '--no-record')
+def _assert_graph_equals_in_process(run_bringup, config, scenario, controller, timeout):
+    """Run the graph in lockstep and compare it, step by step, with ``run_sampled`` fed the
+    command series the graph applied; returns (applied command, profile) per step."""
+    args = ['--config', str(config), '--controller', controller, '--mode', 'lockstep',
+            '--no-record']
+    if scenario:
+        args += ['--scenario', scenario]
+    code, output, run_dir = run_bringup(*args, timeout=timeout)
     assert code == 0, output
     summary = load_json(run_dir / 'summary.json')
     assert summary['ok'], output
     data = np.load(run_dir / 'collected.npz')
-    cfg = load_config(PAPER)
+    cfg = load_config(config, scenario)
     steps = cfg.plant.sim.steps
     t_ns = data['t_ns']
     assert len(t_ns) == steps + 1, 'every state 0..N must have been collected'
@@ -51,11 +54,8 @@ def test_lockstep_graph_equals_in_process_sampled_loop(run_bringup, controller):
     tr = data['tilt_reference']
     ti = TILT_REFERENCE_LAYOUT.index
     cmd_v, cmd_w = tr[:, ti('cmd_v')], tr[:, ti('cmd_omega')]
-    # Deterministic start: the command reached the generator before step 0 and never went stale.
     assert not tr[:, ti('cmd_stale')].any()
-    profile = [cfg.command.profile(t) for t in t_ns / 1e9]
-    assert np.array_equal(cmd_v, [p[0] for p in profile])
-    assert np.array_equal(cmd_w, [p[1] for p in profile])
+    profile = np.array([cfg.command.profile(t) for t in t_ns / 1e9])
 
     ref = run_sampled(cfg, controller, command=lambda k, t: (cmd_v[k], cmd_w[k]))
     sig = ref.signals
@@ -88,3 +88,32 @@ def test_lockstep_graph_equals_in_process_sampled_loop(run_bringup, controller):
     assert summary['metrics']['fell'] is False
     for key in ('yaw_error_final', 'tilt_rms', 'tau1_max', 'tau2_max'):
         assert summary['metrics'][key] == pytest.approx(ref.metrics[key], rel=1e-9, abs=1e-12)
+    return np.column_stack([cmd_v, cmd_w]), profile, cfg
+
+
+@pytest.mark.timeout(300)
+@pytest.mark.parametrize('controller', ['adaptive', 'baseline'])
+def test_lockstep_graph_equals_in_process_sampled_loop(run_bringup, controller):
+    applied, profile, _ = _assert_graph_equals_in_process(run_bringup, PAPER, None, controller,
+                                                          180.0)
+    # Deterministic start: the command reached the generator before step 0, so for the
+    # paper's constant command the applied series is the profile itself.
+    assert np.array_equal(applied, profile)
+
+
+@pytest.mark.timeout(900)
+def test_sixty_second_sequence_over_the_graph_equals_in_process(run_bringup):
+    """Issue 5: the working configuration's 60 s command sequence (velocity and yaw-rate
+    steps, Section VI disturbances) over the lockstep graph equals the in-process run."""
+    applied, profile, cfg = _assert_graph_equals_in_process(run_bringup, DEFAULT,
+                                                            'sequence_60s', 'adaptive', 600.0)
+    # Twist carries no stamp, so a command change takes effect when it reaches the generator:
+    # the command node publishes on a publish_period sim-time timer, plus DDS delivery (a few
+    # steps). The applied series is the profile delayed by at most publish_period + 30 ms.
+    period_ns = cfg.plant.sim.period_ns
+    max_lag = int(round((cfg.command.publish_period + 0.03) * 1e9 / period_ns))
+    differs = np.flatnonzero(np.any(applied != profile, axis=1))
+    changes = np.flatnonzero(np.any(np.diff(profile, axis=0) != 0, axis=1)) + 1
+    assert changes.size >= 4  # the sequence has velocity and yaw-rate steps
+    for k in differs:
+        assert np.any((k >= changes) & (k < changes + max_lag)), (k, changes)
