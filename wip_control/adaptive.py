@@ -14,7 +14,8 @@ Symbols (``xi = [yaw, tilt]``, rad; all 2-vectors or 2x2):
 
       eta_l_dot = -Gamma eta_l + K_eta eta + (K_m - Lambda_dot - Gamma Lambda) e
 
-* filtered error ``z = e_dot + Lambda e + eta_l`` (eq 43); ``xi_r_dot = xi_d_dot - Lambda e - eta_l``
+* filtered error ``z = e_dot + Lambda e + eta_l`` (eq 43);
+  ``xi_r_dot = xi_d_dot - Lambda e - eta_l``
   and ``xi_r_ddot = xi_d_ddot - Lambda e_dot - Lambda_dot e - eta_l_dot`` (eq 48 with the missing
   ``-Lambda_dot e``);
 * control ``tau = -Y Theta_hat - K sgn(z)`` (eqs 45-47) with row ``i`` of ``Y`` (derived from
@@ -96,7 +97,8 @@ class AdaptiveParams:
         object.__setattr__(self, 'gamma_theta',
                            _vector('adaptive.gamma_theta', self.gamma_theta, 4, 0.0, True))
         object.__setattr__(self, 'theta0', _vector('adaptive.theta0', self.theta0, 4, 0.0, False))
-        object.__setattr__(self, 'gamma_z', _vector('adaptive.gamma_z', self.gamma_z, 2, 0.0, True))
+        object.__setattr__(self, 'gamma_z',
+                           _vector('adaptive.gamma_z', self.gamma_z, 2, 0.0, True))
         if self.switching not in SWITCHING:
             raise ValueError(f'adaptive.switching must be one of {SWITCHING}, '
                              f'got {self.switching!r}')

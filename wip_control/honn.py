@@ -17,7 +17,8 @@ by ``sqrt(l)`` so that ``S^T S <= 1`` as well.
 AGICT (Section V): the forward subsystem ``phi = [zeta2, zeta2_dot] = [s, v]`` is made to follow
 the reference model (eq 70)::
 
-    phi_1r_dot = phi_2r,  phi_2r_dot = -k1 (phi_1r - zeta2d) - k2 (phi_2r - zeta2d_dot) + zeta2d_ddot
+    phi_1r_dot = phi_2r
+    phi_2r_dot = -k1 (phi_1r - zeta2d) - k2 (phi_2r - zeta2d_dot) + zeta2d_ddot
 
 through the tilt reference ``varphi = [zeta3d, zeta3d_dot]``, a double integrator driven by
 ``v = zeta3d_ddot`` (eq 69, the dots lost in print restored) approximated by the HONN (eq 74):

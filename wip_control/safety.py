@@ -37,8 +37,10 @@ class SafetyParams:
                 or self.torque_limit <= 0.0:
             raise ValueError(f'safety.torque_limit must be > 0 (inf: none), '
                              f'got {self.torque_limit!r}')
-        if not isinstance(self.tilt_limit, (int, float)) or not 0.0 < self.tilt_limit < math.pi / 2:
-            raise ValueError(f'safety.tilt_limit must be in (0, pi/2) rad, got {self.tilt_limit!r}')
+        if not isinstance(self.tilt_limit, (int, float)) or \
+                not 0.0 < self.tilt_limit < math.pi / 2:
+            raise ValueError('safety.tilt_limit must be in (0, pi/2) rad, '
+                             f'got {self.tilt_limit!r}')
         for name in ('state_timeout',):
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0.0:

@@ -20,7 +20,7 @@ import numpy as np
 
 from wip_control.adaptive import AdaptiveController, AdaptiveParams
 from wip_control.baseline import BaselineController, BaselineParams
-from wip_control.commands import CommandShaper, ShapingParams
+from wip_control.commands import CommandShaper
 from wip_control.config import AdaptiveConfig, BaselineConfig, ReferenceConfig, TrajectoryConfig
 from wip_control.honn import AGICT, DesiredForward
 from wip_control.kinematics import body_state, Measurement, wheel_torques_from_generalized

@@ -20,8 +20,8 @@ with the entries of eq 17 (``d11``, ``d22``, ``d23 = d32``, ``d33``, ``c11``, ``
 inertia in the forward mass and the yaw inertia, body inertia in the yaw inertia). The paper's
 reproduction uses ``'printed'``.
 
-Wheel torques ``tau_v = [tau_l, tau_r]`` enter through ``Phi^T B_v`` (eq 17); B_v is not printed, we
-use the usual differential-drive map ``tau1 = d (tau_r - tau_l) / (2R)`` (yaw moment) and
+Wheel torques ``tau_v = [tau_l, tau_r]`` enter through ``Phi^T B_v`` (eq 17); B_v is not printed,
+we use the usual differential-drive map ``tau1 = d (tau_r - tau_l) / (2R)`` (yaw moment) and
 ``tau2 = (tau_l + tau_r) / R`` (forward force); see :mod:`wip_control.kinematics`.
 
 Units: SI, angles in radians. All functions are pure; integration lives in

@@ -13,7 +13,7 @@ CORES = [
 OPTIONAL_CORES = ['wip_control.design', 'wip_control.sweep', 'wip_control.bag.reader',
                   'wip_control.bag.writer', 'wip_control.bag.recover', 'wip_control.plot']
 
-BLOCKER = '''
+BLOCKER = """
 import importlib.abc, importlib.util, sys
 BLOCKED = ('rclpy', 'rosidl', 'rcl_interfaces', 'std_msgs', 'sensor_msgs', 'geometry_msgs',
            'nav_msgs', 'rosgraph_msgs', 'diagnostic_msgs', 'builtin_interfaces')
@@ -29,7 +29,7 @@ for mod in sys.argv[1:]:
         continue
     importlib.import_module(mod)
 print('ok')
-'''
+"""
 
 
 def test_every_core_imports_without_rclpy():

@@ -89,7 +89,7 @@ def test_tilt_reference_stays_inside_its_limit_under_any_demand(params):
     state = _state(params)
     dt = 1e-3
     peak = 0.0
-    for k in range(4000):
+    for _ in range(4000):
         # Vehicle far behind a fast reference: the linear term pushes the tilt forward hard.
         out = g.law(state, DesiredForward(0.0, 2.0, 0.0), -5.0, -1.0, 0.0, 0.0)
         state = state + dt * out.state_dot
@@ -105,7 +105,7 @@ def test_jerk_limited_reference_respects_its_bounds_and_does_not_overshoot(param
     dt = 1e-3
     a_max = j_max = v_max = 0.0
     prev_a = 0.0
-    for k in range(int(12.0 / dt)):
+    for _ in range(int(12.0 / dt)):
         d = DesiredForward(0.0, 0.5, 0.0)  # a step of the (shaped) velocity
         a_r, _ = g.forward_reference(state, d)
         out = g.law(state, d, state[2], state[3], 0.0, 0.0)

@@ -579,7 +579,8 @@ class RecorderNode(Node):
         lost = sum(int(s['dds_lost']) for s in stats)  # type: ignore[call-overload]
         gaps = sum(int(s['stamp_gaps'] or 0) for s in stats)  # type: ignore[call-overload]
         summary = DiagnosticStatus(
-            level=DiagnosticStatus.WARN if (lost or gaps or self._pending) else DiagnosticStatus.OK,
+            level=(DiagnosticStatus.WARN if (lost or gaps or self._pending)
+                   else DiagnosticStatus.OK),
             name=f'{self.get_fully_qualified_name()}: bag', hardware_id='wip_control',
             message=(f'{self._messages} messages to {self.bag_path.name}; dds_lost {lost}, '
                      f'stamp_gaps {gaps}'),
