@@ -65,7 +65,10 @@ def graph_run(workdir: Path, label: str, period: float, duration: float, mode: s
     result['overruns'] = int(plant.get('overruns', 0))
     result['misses'] = int(plant.get('lockstep_misses', 0))
     steps = summary['steps'] or 1
-    result['cpu_us_per_step'] = sum(summary.get('cpu_s', {}).values()) * 1e6 / steps
+    cpu = summary.get('cpu_s', {})
+    result['cpu_us_per_step'] = sum(cpu.values()) * 1e6 / steps
+    if 'recorder' in cpu and sum(cpu.values()) > 0:
+        result['recorder_cpu_share'] = cpu['recorder'] / sum(cpu.values())
     return result
 
 
@@ -108,6 +111,13 @@ def main(argv: list[str] | None = None) -> int:
             cpu = f'{res["cpu_us_per_step"]:.0f}' if 'cpu_us_per_step' in res else '-'
             print(f'{name:48s} {res["steps_per_s"]:8.0f} {res["rtf"]:6.3f} {ratio:6.3f} '
                   f'{cpu:>11s} {res.get("misses", 0):6d}')
+        by_name = dict((name, res) for name, res, _ in rows)
+        plain = by_name.get('Tc 1 ms lockstep, events, depth 10', {})
+        rec = by_name.get('Tc 1 ms lockstep, events + recorder', {})
+        if 'steps_per_s' in plain and 'steps_per_s' in rec:
+            print(f'recorder: {100 * rec.get("recorder_cpu_share", 0.0):.0f} % of the graph\'s '
+                  f'CPU; lockstep steps/s with / without recorder = '
+                  f'{rec["steps_per_s"] / plain["steps_per_s"]:.2f}')
         print()
         print(f'{"realtime run":28s} {"jitter p50 us":>13s} {"p99 us":>8s} {"max us":>8s} '
               f'{"overruns":>8s} {"RTF":>6s} {"cmd age p50/max ms":>19s}')
