@@ -135,6 +135,19 @@ class Collector:
     def node_ready(self, fqn: str) -> bool:
         return self.statuses.get(fqn, (0, '', {}))[2].get('ready') == 'true'
 
+    def unmatched(self, fqn: str) -> list[str]:
+        """Topics of node ``fqn`` whose publisher has matched fewer subscriptions than the graph
+        (as this process sees it) has: a sample written now would not reach all of them."""
+        values = self.statuses.get(fqn, (0, '', {}))[2]
+        short = []
+        for key, count in values.items():
+            if not key.startswith('subscribers '):
+                continue
+            topic = key[len('subscribers '):]
+            if int(count) < self.node.count_subscribers(topic):
+                short.append(topic)
+        return short
+
     def spin(self, seconds: float) -> None:
         deadline = time.monotonic() + seconds
         while True:
@@ -388,6 +401,10 @@ class _Run:
                 return False
             if not all(collector.node_ready(f) for f in self.fqn.values()):
                 return False
+            # Both directions of every match: each publisher has matched every subscriber
+            # (the recorder and the collector included) before the plant's first step.
+            if any(collector.unmatched(f) for f in self.fqn.values()):
+                return False
             if self.bag is not None:
                 from wip_control.bag.ready import recording_with_publishers
                 return recording_with_publishers(self.ready_file,
@@ -407,6 +424,10 @@ class _Run:
                     else f'{f} (no /diagnostics)' for f in waiting))
             if not collector.subscribed():
                 detail.append('no publisher seen on ' + ', '.join(collector.unsubscribed()))
+            for f in self.fqn.values():
+                if collector.unmatched(f):
+                    detail.append(f'{f} has not matched every subscriber of '
+                                  + ', '.join(collector.unmatched(f)))
             raise BringupError(f'{exc}: ' + '; '.join(detail)) from None
 
     def run_until_end(self) -> None:

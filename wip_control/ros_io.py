@@ -580,6 +580,10 @@ class Periodic:
         self.callback(late)
 
 
+#: Topics whose publisher matches are not part of readiness (every node has them).
+UNWATCHED_TOPICS = ('/diagnostics', '/rosout', '/parameter_events')
+
+
 class StackNode(Node):
     """Base of every wip_control node.
 
@@ -610,7 +614,7 @@ class StackNode(Node):
         self.counters = {k: 0 for k in COUNTERS}
         self._periodic: list[Periodic] = []
         self._throttle: dict[str, tuple[float, int]] = {}
-        self._last_diag: tuple[int, str, bool] | None = None
+        self._last_diag: tuple[Any, ...] | None = None
         if 'use_sim_time' not in self._parameter_overrides:
             self.set_parameters([Parameter('use_sim_time', value=sim_time)])
         self.params = NodeParameters(self, config_cls, writable=writable, extra=extra,
@@ -618,6 +622,8 @@ class StackNode(Node):
         self.cfg = self.params.config
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
         self.every(1.0, lambda late: self.publish_diagnostics())
+        # Readiness and publisher matches are re-checked often: a start waits on them.
+        self.every(0.1, lambda late: self.diagnostics_changed())
 
     # -- hooks for subclasses --
     def on_config_change(self, cfg: Any, changed: list[str]) -> None:
@@ -659,19 +665,32 @@ class StackNode(Node):
         else:
             self._throttle[key] = (last, suppressed + 1)
 
+    def matched_subscribers(self) -> dict[str, int]:
+        """Per stack topic this node publishes: subscriptions matched on the publisher side.
+
+        Reported in the diagnostics as ``subscribers <topic>`` so that a start can wait until
+        every publisher has matched every subscriber (a reliable sample written before the
+        writer has matched a reader is never sent to it).
+        """
+        return {p.topic_name: p.get_subscription_count() for p in self.publishers
+                if p.topic_name not in UNWATCHED_TOPICS}
+
     def publish_diagnostics(self) -> None:
         level, message, values = self.status()
         ready = self.ready()
-        out: dict[str, Any] = {'ready': ready, **self.counters, **values}
-        self._last_diag = (level, message, ready)
+        matched = self.matched_subscribers()
+        out: dict[str, Any] = {'ready': ready, **self.counters, **values,
+                               **{f'subscribers {t}': n for t, n in matched.items()}}
+        self._last_diag = (level, message, ready, tuple(sorted(matched.items())))
         self.diag_pub.publish(diagnostic_array(self.get_clock().now().to_msg(),
                                                self.get_fully_qualified_name(),
                                                self.hardware_id, level, message, out))
 
     def diagnostics_changed(self) -> None:
-        """Publish diagnostics now if level, message or readiness changed."""
+        """Publish diagnostics now if level, message, readiness or publisher matches changed."""
         level, message, _ = self.status()
-        if self._last_diag != (level, message, self.ready()):
+        state = (level, message, self.ready(), tuple(sorted(self.matched_subscribers().items())))
+        if self._last_diag != state:
             self.publish_diagnostics()
 
     def poll_tasks(self) -> None:
