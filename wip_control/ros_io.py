@@ -88,9 +88,7 @@ CMD_VEL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 #: ``/clock`` publisher: reliable with the deep history of :data:`STATE_PUB_QOS`, so a recorder
 #: with a reliable subscription gets every tick; rclpy's time source subscribes best effort
 #: (depth 1), which a reliable publisher serves.
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                       reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
+CLOCK_QOS = STATE_PUB_QOS
 
 #: ``/diagnostics``: reliable, depth 10, volatile, like diagnostic_updater; rqt_robot_monitor and
 #: the bringup readiness wait both use it.
