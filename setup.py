@@ -2,34 +2,19 @@
 
 from glob import glob
 import os
+import runpy
 import sys
 
 from setuptools import setup
 
 PACKAGE = 'wip_control'
 
-# Executables users start with ``ros2 run wip_control <name>``: node and tool entry points.
-ROS_EXECUTABLES = {
-    'plant': 'wip_sim.plant_node:main',
-    'trajectory_generator': 'wip_control.trajectory_node:main',
-    'reference_model': 'wip_control.reference_node:main',
-    'adaptive_controller': 'wip_control.controller_node:main_adaptive',
-    'baseline_controller': 'wip_control.controller_node:main_baseline',
-    'command': 'wip_control.command_node:main',
-    'recorder': 'wip_control.bag.recorder_node:main',
-    'player': 'wip_control.bag.player_node:main',
-    'bringup': 'wip_control.bringup:main',
-}
-
-# Command-line tools (also reachable as ``python -m``).
-CLI_TOOLS = {
-    'wip-paper': 'wip_control.paper:main',
-    'wip-bringup': 'wip_control.bringup:main',
-    'wip-bag': 'wip_control.bag.cli:main',
-    'wip-play': 'wip_control.bag.player_node:main',
-    'wip-plot': 'wip_control.plot:main',
-    'wip-sweep': 'wip_control.sweep:main',
-}
+# The one table of executables (``ros2 run`` targets and console tools), read as a data file:
+# setup.py must not import the package at build time.
+_TABLE = runpy.run_path(os.path.join(os.path.dirname(os.path.abspath(__file__)),
+                                     'wip_control', 'tools', 'executables.py'))
+ROS_EXECUTABLES: dict[str, str] = _TABLE['ROS_EXECUTABLES']
+CLI_TOOLS: dict[str, str] = _TABLE['CLI_TOOLS']
 
 # ``ros2 run wip_control <name>`` runs ``<prefix>/lib/wip_control/<name>``. colcon builds run
 # ``setup.py develop/install`` and setup.cfg puts the console scripts there. A wheel (``pip
@@ -62,7 +47,8 @@ def ros2_run_launchers() -> list[tuple[str, list[str]]]:
 setup(
     name=PACKAGE,
     version='0.1.0',
-    packages=['wip_control', 'wip_control.bag', 'wip_sim'],
+    packages=['wip_control', 'wip_control.core', 'wip_control.wire', 'wip_control.ros',
+              'wip_control.nodes', 'wip_control.bag', 'wip_control.tools', 'wip_sim'],
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),

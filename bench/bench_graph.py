@@ -24,9 +24,9 @@ import sys
 import tempfile
 import time
 
-from wip_control import processes
-from wip_control.closed_loop import run_sampled
-from wip_control.config import load_config, packaged_config
+from wip_control.core.closed_loop import run_sampled
+from wip_control.core.config import load_config, packaged_config
+from wip_control.tools import processes
 
 
 def in_process(period: float, duration: float, controller: str = 'adaptive') -> dict:
@@ -40,7 +40,7 @@ def graph_run(workdir: Path, label: str, period: float, duration: float, mode: s
               controller: str = 'adaptive', executor: str = 'events', depth: int = 10,
               clock_every: int = 1, composed: bool = False, record: bool = False) -> dict:
     run_dir = workdir / label.replace(' ', '_').replace('/', '_')
-    cmd = [sys.executable, '-m', 'wip_control.bringup', '--no-record' if not record else
+    cmd = [sys.executable, '-m', 'wip_control.tools.bringup', '--no-record' if not record else
            '--record', *([str(run_dir / 'bag')] if record else []), '--run-dir', str(run_dir),
            '--controller', controller, '--mode', mode, '--duration', str(duration),
            '--set', f'plant.sim.control_period={period!r}', '--clock-every', str(clock_every)]

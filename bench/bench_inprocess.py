@@ -16,10 +16,14 @@ import timeit
 
 import numpy as np
 
-from wip_control.closed_loop import run_continuous, run_sampled
-from wip_control.config import load_config, packaged_config
-from wip_control.reference_model import LQRReferenceModel
-from wip_control.stack import AdaptiveTorqueController, ReferenceGenerator, TrajectoryGenerator
+from wip_control.core.closed_loop import run_continuous, run_sampled
+from wip_control.core.config import load_config, packaged_config
+from wip_control.core.reference_model import LQRReferenceModel
+from wip_control.core.stack import (
+    AdaptiveTorqueController,
+    ReferenceGenerator,
+    TrajectoryGenerator,
+)
 from wip_sim.simulator import Simulator
 
 

@@ -16,17 +16,17 @@ from __future__ import annotations
 
 import argparse
 import os
+from pathlib import Path
 import struct
 import sys
 import tempfile
 import time
-from pathlib import Path
 
 from wip_control.bag.reader import BagReader
 from wip_control.bag.ready import recording_with_publishers
-from wip_control.processes import (
-    ProcessGroup,
+from wip_control.tools.processes import (
     allocate_domain_id,
+    ProcessGroup,
     ros_environment,
     wait_for,
 )
@@ -107,7 +107,7 @@ def run(rate: float, seconds: float, work: Path, env: dict[str, str],
     bag, ready = work / f'bag_{int(rate)}', work / f'ready_{int(rate)}.json'
     with ProcessGroup(work / f'logs_{int(rate)}', env, sigint_timeout=30.0) as group:
         recorder = group.start('recorder', [
-            sys.executable, '-m', 'wip_control.bag.recorder_node', '--ros-args',
+            sys.executable, '-m', 'wip_control.nodes.recorder', '--ros-args',
             '-p', f'output:={bag}', '-p', f'ready_file:={ready}', '-p', f'topics:=[{TOPIC}]',
             '-p', f'queue_depth:={queue_depth}'])
         wait_for(lambda: recording_with_publishers(ready), 60, 'recorder ready')

@@ -14,7 +14,7 @@ import argparse
 import os
 import time
 
-from wip_control.sweep import build_specs, BUILT_IN, execute, SweepSettings
+from wip_control.tools.sweep import build_specs, BUILT_IN, execute, SweepSettings
 
 
 def timed(runs: int, duration: float, backend: str, workers: int | None) -> float:

@@ -2,7 +2,7 @@
 # variable-structure torque controller, tilt reference generated to drive the forward velocity,
 # HONN for what the model does not know) with the changes that make it work on long runs, with
 # +-50 % mass and inertia errors and the Section VI disturbances. README "Beyond the paper" gives
-# the analysis; `python -m wip_control.design` reprints the gains and eigenvalues below.
+# the analysis; `python -m wip_control.core.design` reprints the gains and eigenvalues below.
 #
 # Same format as config/paper.yaml (a ROS 2 --params-file; `wip-paper --config`, bringup and
 # launch read it). [paper] = value of Section VI kept; [changed] = differs from paper.yaml, with
@@ -69,7 +69,7 @@
       law: stabilized         # [changed] v = -K_s x_s + clip(W^T S): README "Beyond the paper"
       # LQR on the linearised cascade (forward dynamics + tilt reference + tilt reference model),
       # weights q = [0.1, 10, 100, 1, 1000, 1] on x_s = [s - x_r, v - v_r, zeta3d, zeta3d_dot,
-      # alpha, alpha_dot], r = 1 on zeta3d_ddot (wip_control.design.DEFAULT_WEIGHTS). Cascade
+      # alpha, alpha_dot], r = 1 on zeta3d_ddot (wip_control.core.design.DEFAULT_WEIGHTS). Cascade
       # eigenvalues -0.101, -0.605, -0.828, -3.16+-3.97j, -3.90 (1/s); the linearised code is
       # stable on all 16 corners of +-50 % (test_design.py).
       K_s: [0.316228, 3.697144, 6.077083, 9.119856, 50.830756, 21.92287]

@@ -4,8 +4,9 @@
         [controller:=adaptive|baseline] [mode:=lockstep|realtime] [duration:=S]
         [set:='node.param=value;node.param=value'] [namespace:=/wip]
 
-The node list and the resolved params file come from ``wip_control.graph`` and
-``wip_control.config`` exactly as in ``wip-bringup`` (a test keeps the two in step). Instead of
+The node list and the resolved params file come from ``wip_control.tools.graph`` and
+``wip_control.core.config`` exactly as in ``wip-bringup`` (a test keeps the two in step). Instead
+of
 bringup's ``~/start`` call, the plant runs with ``autostart`` and ``wait_for_nodes`` set to
 every other node, so it takes the first step only once each reports ready on ``/diagnostics``.
 The launch ends when the plant finishes the run. Metrics and recording are bringup's; here use
@@ -15,13 +16,13 @@ The launch ends when the plant finishes the run. Metrics and recording are bring
 from pathlib import Path
 import tempfile
 
-from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, \
-    RegisterEventHandler
+from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
 from launch.event_handlers import OnProcessExit
 from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+
+from launch import LaunchDescription
 
 ARGUMENTS = {
     'config': ('', 'parameters YAML (default: the packaged config/paper.yaml)'),
@@ -35,8 +36,8 @@ ARGUMENTS = {
 
 
 def launch_setup(context, *args, **kwargs):
-    from wip_control import graph
-    from wip_control.config import load_config, packaged_config
+    from wip_control.core.config import load_config, packaged_config
+    from wip_control.tools import graph
 
     def arg(name):
         return LaunchConfiguration(name).perform(context).strip()

@@ -1,10 +1,10 @@
 """Shared pytest fixtures: a private ROS domain per test and processes that always get stopped.
 
 - ``ros_domain_id``: a ``ROS_DOMAIN_ID`` leased for this test only (no other concurrent test
-  run on the machine holds it; see :func:`wip_control.processes.allocate_domain_id`).
+  run on the machine holds it; see :func:`wip_control.tools.processes.allocate_domain_id`).
 - ``ros_env``: environment for ROS child processes on that domain, discovery limited to
   localhost, the wheels' bootstrapper preset (no re-exec).
-- ``processes``: a :class:`wip_control.processes.ProcessGroup` whose processes are stopped
+- ``processes``: a :class:`wip_control.tools.processes.ProcessGroup` whose processes are stopped
   (SIGINT, SIGTERM, SIGKILL) at teardown even when the test fails; on failure the tail of every
   process's output is printed with the test report.
 - ``python_module``: ``python_module('pkg.mod', *args)`` -> command running ``python -m``.
@@ -14,14 +14,14 @@ No rclpy is imported here: tests run ROS code in child processes.
 
 from __future__ import annotations
 
-import os
-import sys
 from collections.abc import Callable, Iterator
+import os
 from pathlib import Path
+import sys
 
 import pytest
 
-from wip_control.processes import ProcessGroup, allocate_domain_id, ros_environment
+from wip_control.tools.processes import allocate_domain_id, ProcessGroup, ros_environment
 
 
 @pytest.hookimpl(tryfirst=True, hookwrapper=True)

@@ -1,8 +1,12 @@
 """wip_control: the Yang-Li-Li (2013) wheeled inverted pendulum control stack for ROS 2 Jazzy.
 
-Pure cores (no rclpy): :mod:`reference_model`, :mod:`adaptive`, :mod:`honn`, :mod:`baseline`,
-:mod:`kinematics`, :mod:`commands`, :mod:`safety`, :mod:`stack`, :mod:`closed_loop`; nodes and
-tools import rclpy only in their own modules.
+Layers, imports one way only (``test/unit/test_layers.py`` enforces it)::
+
+    wip_sim  <-  core  <-  wire  <-  (bag, ros)  <-  nodes  <-  tools
+
+:mod:`wip_sim` (plant library), :mod:`.core` (control math, run logic), :mod:`.wire` (wire
+contract) and :mod:`.bag` (rosbag2/MCAP format) never import rclpy; :mod:`.ros` is the rclpy
+side, :mod:`.nodes` the thin nodes, :mod:`.tools` the command-line tools.
 """
 
 __version__ = '0.1.0'

@@ -22,7 +22,7 @@ reproduction uses ``'printed'``.
 
 Wheel torques ``tau_v = [tau_l, tau_r]`` enter through ``Phi^T B_v`` (eq 17); B_v is not printed,
 we use the usual differential-drive map ``tau1 = d (tau_r - tau_l) / (2R)`` (yaw moment) and
-``tau2 = (tau_l + tau_r) / R`` (forward force); see :mod:`wip_control.kinematics`.
+``tau2 = (tau_l + tau_r) / R`` (forward force); see :mod:`wip_sim.kinematics`.
 
 Units: SI, angles in radians. All functions are pure; integration lives in
 :mod:`wip_sim.integrate`.

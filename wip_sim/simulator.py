@@ -10,9 +10,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
-from wip_control.kinematics import Geometry, generalized_from_wheel_torques, Measurement, measure
 from wip_sim.disturbances import DisturbanceParams
 from wip_sim.integrate import plant_step
+from wip_sim.kinematics import generalized_from_wheel_torques, Geometry, measure, Measurement
 from wip_sim.model import STATE_SIZE, VehicleParams
 
 PACING = ('lockstep', 'realtime')

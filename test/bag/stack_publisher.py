@@ -23,15 +23,15 @@ import random
 import sys
 import time
 
-import rclpy
 from geometry_msgs.msg import Twist
+import rclpy
 from rclpy.duration import Duration
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from wip_control import layouts
 from wip_control.bag.ready import recording_with_publishers
+from wip_control.wire import layouts
 
 
 def float_array(layout: layouts.ArrayLayout, values: list[float]) -> Float64MultiArray:

@@ -6,28 +6,27 @@ reads our bags back; ``mcap``'s own reader checks the MCAP records.
 
 from __future__ import annotations
 
+from pathlib import Path
 import subprocess
 import sys
-from pathlib import Path
 
+from mcap.reader import make_reader
 import numpy as np
 import pytest
-import yaml
-from mcap.reader import make_reader
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import Reader as Rosbag2Reader
-from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys import get_typestore, Stores
+import yaml
 
-from wip_control import layouts
 from wip_control.bag import msgdefs
 from wip_control.bag.metadata import (
-    INFINITE,
     BagError,
     BagMetadata,
+    dump_qos_profiles,
+    INFINITE,
+    parse_qos_profiles,
     QosProfile,
     QosTime,
-    dump_qos_profiles,
-    parse_qos_profiles,
 )
 from wip_control.bag.reader import (
     BagReader,
@@ -35,6 +34,7 @@ from wip_control.bag.reader import (
     float_array_fields,
 )
 from wip_control.bag.writer import BagWriter
+from wip_control.wire import layouts
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 TWIST = 'geometry_msgs/msg/Twist'
@@ -371,7 +371,7 @@ def test_reader_errors_name_the_problem(tmp_path):
 def test_cli_info_lists_topics_like_ros2_bag_info(tmp_path):
     bag = tmp_path / 'sample'
     write_sample_bag(bag, n=4)
-    out = subprocess.run([sys.executable, '-m', 'wip_control.bag.cli', 'info', str(bag)],
+    out = subprocess.run([sys.executable, '-m', 'wip_control.tools.bag_cli', 'info', str(bag)],
                          capture_output=True, text=True, timeout=60, check=True).stdout
     assert 'Storage id:        mcap' in out
     assert 'Messages:          12' in out
@@ -379,7 +379,7 @@ def test_cli_info_lists_topics_like_ros2_bag_info(tmp_path):
     (line,) = [x for x in out.splitlines() if 'Topic: /wip/joint_states ' in x]
     assert line.endswith('| Type: sensor_msgs/msg/JointState | Count: 4 | Serialization Format: '
                          'cdr')
-    missing = subprocess.run([sys.executable, '-m', 'wip_control.bag.cli', 'info',
+    missing = subprocess.run([sys.executable, '-m', 'wip_control.tools.bag_cli', 'info',
                               str(tmp_path / 'nope')], capture_output=True, text=True, timeout=60,
                              check=False)
     assert missing.returncode == 1 and 'no such bag' in missing.stderr

@@ -4,15 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys import get_typestore, Stores
 
-from wip_control import layouts
 from wip_control.bag.loss import (
+    float64_array_first,
     Float64ArrayFirst,
     SequenceGapCounter,
     StampGapCounter,
-    float64_array_first,
 )
+from wip_control.wire import layouts
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 

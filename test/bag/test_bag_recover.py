@@ -3,23 +3,23 @@
 from __future__ import annotations
 
 import os
+from pathlib import Path
 import random
 import shutil
 import struct
 import subprocess
 import sys
-from pathlib import Path
 
-import pytest
 from killed_writer import twist_bytes  # test/bag is on sys.path (pytest rootdir-less import)
+import pytest
 from rosbags.highlevel import AnyReader
-from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys import get_typestore, Stores
 
 from wip_control.bag.metadata import BagError
 from wip_control.bag.reader import BagReader
 from wip_control.bag.recover import recover_bag, scan_mcap
 from wip_control.bag.writer import BagWriter
-from wip_control.processes import start, wait_for
+from wip_control.tools.processes import start, wait_for
 
 HERE = Path(__file__).resolve().parent
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
@@ -159,7 +159,7 @@ def test_recover_errors_are_clear_and_exit_1(tmp_path):
     (tmp_path / 'junk' / 'junk_0.mcap').write_bytes(b'\x00' * 100)
     with pytest.raises(BagError, match='not an MCAP file'):
         scan_mcap(tmp_path / 'junk' / 'junk_0.mcap')
-    result = subprocess.run([sys.executable, '-m', 'wip_control.bag.cli', 'recover',
+    result = subprocess.run([sys.executable, '-m', 'wip_control.tools.bag_cli', 'recover',
                              str(tmp_path / 'junk')], capture_output=True, text=True, timeout=60,
                             check=False)
     assert result.returncode == 1
@@ -169,12 +169,13 @@ def test_recover_errors_are_clear_and_exit_1(tmp_path):
 def test_cli_recover_reports_kept_and_lost(tmp_path):
     snapshot, flushes = _unclosed_bag(tmp_path / 'src', n=30, every=10)
     bag = _killed_copy(snapshot, tmp_path / 'cli', flushes[1][0] + 5)
-    result = subprocess.run([sys.executable, '-m', 'wip_control.bag.cli', 'recover', str(bag)],
+    result = subprocess.run([sys.executable, '-m', 'wip_control.tools.bag_cli', 'recover',
+                             str(bag)],
                             capture_output=True, text=True, timeout=60, check=False)
     assert result.returncode == 0, result.stderr
     assert 'messages kept:  20' in result.stdout
     assert 'lost tail:      5 bytes at offset' in result.stdout
-    info = subprocess.run([sys.executable, '-m', 'wip_control.bag.cli', 'info', str(bag)],
+    info = subprocess.run([sys.executable, '-m', 'wip_control.tools.bag_cli', 'info', str(bag)],
                           capture_output=True, text=True, timeout=60, check=True).stdout
     assert 'Messages:          20' in info
 

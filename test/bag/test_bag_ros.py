@@ -9,31 +9,31 @@ from __future__ import annotations
 
 import itertools
 import json
+from pathlib import Path
 import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 from rosbags.highlevel import AnyReader
-from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys import get_typestore, Stores
+import yaml
 
-from wip_control import layouts
 from wip_control.bag.metadata import BagError
 from wip_control.bag.reader import BagReader
 from wip_control.bag.ready import read_ready_file, recording_with_publishers
 from wip_control.bag.writer import BagWriter
-from wip_control.processes import ManagedProcess, ProcessGroup, StopHow, wait_for
+from wip_control.tools.processes import ManagedProcess, ProcessGroup, StopHow, wait_for
+from wip_control.wire import layouts
 
 pytestmark = pytest.mark.timeout(180)
 
 HERE = Path(__file__).resolve().parent
 PUBLISHER = str(HERE / 'stack_publisher.py')
-RECORDER = 'wip_control.bag.recorder_node'
-PLAYER = 'wip_control.bag.player_node'
+RECORDER = 'wip_control.nodes.recorder'
+PLAYER = 'wip_control.nodes.player'
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 NS = layouts.DEFAULT_NAMESPACE
 STACK_TOPICS = [layouts.resolve(t, NS) for t in (layouts.CMD_VEL, layouts.JOINT_STATES,
@@ -234,7 +234,8 @@ def test_sigkilled_recorder_is_recovered_with_everything_flushed(processes, pyth
     bag = tmp_path / 'rec'
     with pytest.raises(BagError, match='wip-bag recover'):
         BagReader(bag)
-    result = subprocess.run([sys.executable, '-m', 'wip_control.bag.cli', 'recover', str(bag)],
+    result = subprocess.run([sys.executable, '-m', 'wip_control.tools.bag_cli', 'recover',
+                             str(bag)],
                             capture_output=True, text=True, timeout=120, check=False)
     assert result.returncode == 0, result.stderr
     assert 'was not closed; summary and metadata rebuilt' in result.stdout

@@ -1,4 +1,4 @@
-"""wip_control.processes: environments, stop escalation, waits and domain leases."""
+"""wip_control.tools.processes: environments, stop escalation, waits and domain leases."""
 
 from __future__ import annotations
 
@@ -9,13 +9,13 @@ import time
 
 import pytest
 
-from wip_control.processes import (
-    ProcessGroup,
-    StopHow,
+from wip_control.tools.processes import (
     allocate_domain_id,
+    ProcessGroup,
     ros_environment,
     start,
     stop,
+    StopHow,
     wait_for,
 )
 
@@ -92,7 +92,7 @@ def test_domain_ids_are_exclusive_until_released(tmp_path):
 
 def test_domain_lease_is_held_against_other_processes(tmp_path):
     # Another process cannot take an id this process holds (fcntl locks are per process).
-    code = ('import sys; from wip_control.processes import allocate_domain_id as a\n'
+    code = ('import sys; from wip_control.tools.processes import allocate_domain_id as a\n'
             'l = a(lock_dir=sys.argv[1], first=5, last=6); print(l.domain_id)')
     with allocate_domain_id(lock_dir=tmp_path, first=5, last=6) as mine:
         other = subprocess.run([sys.executable, '-c', code, str(tmp_path)], capture_output=True,
@@ -119,7 +119,7 @@ def test_children_die_with_their_parent(tmp_path):
     # sleeper SIGTERM (setpriv --pdeathsig), so nothing is left behind.
     # The parent waits for the child's first line, so setpriv has set the signal before the
     # parent dies (a parent killed within microseconds of the fork is a race setpriv ignores).
-    code = ('import subprocess, sys, time; from wip_control.processes import start\n'
+    code = ('import subprocess, sys, time; from wip_control.tools.processes import start\n'
             'p = start([sys.executable, "-c", "import time; print(1, flush=True); '
             'time.sleep(120)"], stdout=subprocess.PIPE)\n'
             'p.stdout.readline(); print(p.pid, flush=True); time.sleep(120)')

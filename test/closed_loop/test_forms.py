@@ -2,8 +2,8 @@
 
 import numpy as np
 
-from wip_control.closed_loop import run_continuous, run_sampled
-from wip_control.config import load_config, packaged_config
+from wip_control.core.closed_loop import run_continuous, run_sampled
+from wip_control.core.config import load_config, packaged_config
 
 # A 0.5 s paper-scenario excerpt with the yaw read as -3 degrees and a wide boundary layer
 # (eps = 0.05 rad/s), so that every Tc below stays well inside the Tc/eps < 2 region of

@@ -6,9 +6,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from wip_control.closed_loop import run_sampled
-from wip_control.config import load_config, packaged_config
-from wip_control.sweep import run_metrics
+from wip_control.core.closed_loop import run_sampled
+from wip_control.core.config import load_config, packaged_config
+from wip_control.tools.sweep import run_metrics
 
 
 def _cfg(scenario, overrides=()):

@@ -6,8 +6,18 @@ import json
 import numpy as np
 import pytest
 
-from wip_control.sweep import build_specs, BUILT_IN, draw, execute, main, PARAMETERS, \
-    run_metrics, summarize, SweepSettings, _step_settling
+from wip_control.tools.sweep import (
+    _step_settling,
+    build_specs,
+    BUILT_IN,
+    draw,
+    execute,
+    main,
+    PARAMETERS,
+    run_metrics,
+    summarize,
+    SweepSettings,
+)
 
 SHORT = SweepSettings(runs=2, spread=0.5, seed=7, duration=0.3)
 

@@ -17,7 +17,7 @@ from typing import Any
 
 import pytest
 
-from wip_control.processes import ProcessGroup, wait_for
+from wip_control.tools.processes import ProcessGroup, wait_for
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent.parent
@@ -26,7 +26,7 @@ DEFAULT = REPO / 'config' / 'default.yaml'
 
 
 def bringup_cmd(*args: str) -> list[str]:
-    return [sys.executable, '-m', 'wip_control.bringup', *args]
+    return [sys.executable, '-m', 'wip_control.tools.bringup', *args]
 
 
 def wait_exit(proc: subprocess.Popen[bytes], timeout: float, what: str) -> int:
@@ -87,8 +87,8 @@ def start_graph(processes: ProcessGroup, directory: Path, controller: str = 'ada
                 overrides: tuple[str, ...] = (), wait_for: tuple[str, ...] = ()) -> Path:
     """Start every node of the graph as its own process, the way ``ros2 run`` would, with the
     plant on ``autostart`` waiting for every node (and ``wait_for``) to report ready."""
-    from wip_control import graph
-    from wip_control.config import load_config
+    from wip_control.core.config import load_config
+    from wip_control.tools import graph
     cfg = load_config(PAPER, None, list(overrides))
     nodes = graph.nodes_for(controller)
     names = [n.name for n in nodes if n.name != 'plant'] + list(wait_for)

@@ -149,7 +149,7 @@ def bad_messages() -> dict[str, list[tuple[str, object]]]:
         msg.header.stamp.sec = 1
         return msg
 
-    from wip_control import layouts  # the documented labels, for values that are wrong
+    from wip_control.wire import layouts  # the documented labels, for values that are wrong
     nan, inf = math.nan, math.inf
     tilt_labels = list(layouts.TILT_REFERENCE_LAYOUT.labels)
     ref_labels = list(layouts.REFERENCE_MODEL_LAYOUT.labels)
@@ -225,9 +225,9 @@ def inject(node: Node, executor: SingleThreadedExecutor, out: Path, repeat: int,
 
 def set_parameters(node: Node, executor: SingleThreadedExecutor, out: Path, target: str,
                    assignments: list[str]) -> None:
-    import yaml
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
+    import yaml
     client = AsyncParameterClient(node, target)
     if not client.wait_for_services(timeout_sec=30.0):
         raise SystemExit(f'setparam: no parameter services of {target}')

@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import math
 
+from conftest import load_json, node_status, probe_cmd, start_graph, wait_file
 import pytest
 
-from conftest import load_json, node_status, probe_cmd, start_graph, wait_file
-from wip_control.processes import wait_for
+from wip_control.tools.processes import wait_for
 
 TORQUE_LIMIT = 60.0  # N*m: finite for this test so "within the limit" can fail
 REPEAT = 2

@@ -6,11 +6,10 @@ import os
 import re
 import signal
 
+from conftest import bringup_cmd, load_json, PAPER, wait_exit
 import pytest
 
-from wip_control.processes import wait_for
-
-from conftest import bringup_cmd, load_json, PAPER, wait_exit
+from wip_control.tools.processes import wait_for
 
 
 @pytest.mark.timeout(150)

@@ -5,9 +5,8 @@ from __future__ import annotations
 
 import time
 
-import pytest
-
 from conftest import load_json, probe_cmd, start_graph, wait_file
+import pytest
 
 ERROR = 2
 # Generous bound for "within its timeout" (safety.state_timeout = 0.1 s plus the watchdog

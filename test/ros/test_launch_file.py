@@ -9,13 +9,12 @@ from pathlib import Path
 import sys
 import types
 
+from conftest import PAPER, REPO
 import pytest
 import yaml
 
-from wip_control import graph
-from wip_control.bringup import parse_args, resolve_config
-
-from conftest import PAPER, REPO
+from wip_control.tools import graph
+from wip_control.tools.bringup import parse_args, resolve_config
 
 
 class Recorded:

@@ -17,15 +17,14 @@ checked to 1e-12, far below any physical effect and far above that rounding.
 
 from __future__ import annotations
 
+from conftest import DEFAULT, load_json, PAPER
 import numpy as np
 import pytest
 
-from wip_control.closed_loop import run_sampled
-from wip_control.config import load_config
-from wip_control.kinematics import Geometry, measure
-from wip_control.layouts import CONTROLLER_STATE_LAYOUT, TILT_REFERENCE_LAYOUT
-
-from conftest import DEFAULT, load_json, PAPER
+from wip_control.core.closed_loop import run_sampled
+from wip_control.core.config import load_config
+from wip_control.wire.layouts import CONTROLLER_STATE_LAYOUT, TILT_REFERENCE_LAYOUT
+from wip_sim.kinematics import Geometry, measure
 
 TILT_FIELDS = ('yaw_d', 'yaw_rate_d', 'tilt_d', 'tilt_rate_d', 'tilt_acc_d', 'x_d', 'v_d',
                'x_r', 'v_r', 'w_norm')

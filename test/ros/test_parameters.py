@@ -4,13 +4,12 @@ validation; physical constants are read-only."""
 
 from __future__ import annotations
 
+from conftest import load_json, PAPER, probe_cmd, wait_exit
 import pytest
 import yaml
 
-from wip_control import graph
-from wip_control.config import load_config
-
-from conftest import load_json, PAPER, probe_cmd, wait_exit
+from wip_control.core.config import load_config
+from wip_control.tools import graph
 
 
 def params_with(tmp_path, node: str, **changes):

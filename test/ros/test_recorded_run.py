@@ -10,17 +10,16 @@ from __future__ import annotations
 
 import json
 
+from conftest import PAPER
 import numpy as np
 import pytest
 
 from wip_control.bag.reader import BagReader, float_array_fields
-from wip_control.config import load_config
-from wip_control.figures import FIGURES
-from wip_control.layouts import JOINT_STATES
-from wip_control.paper import run_paper
-from wip_control.plot import main as plot_main
-
-from conftest import PAPER
+from wip_control.core.config import load_config
+from wip_control.tools.figures import FIGURES
+from wip_control.tools.paper import run_paper
+from wip_control.tools.plot import main as plot_main
+from wip_control.wire.layouts import JOINT_STATES
 
 PER_STEP = ('joint_states', 'odom', 'tilt_reference', 'reference_model', 'wheel_torque_cmd',
             'controller_state')

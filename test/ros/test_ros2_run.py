@@ -12,13 +12,12 @@ import signal
 import subprocess
 import sys
 
+from conftest import PAPER, REPO, wait_exit
 import pytest
 
-from wip_control import graph
-from wip_control.config import load_config
-from wip_control.processes import wait_for
-
-from conftest import PAPER, REPO, wait_exit
+from wip_control.core.config import load_config
+from wip_control.tools import graph
+from wip_control.tools.processes import wait_for
 
 NODES = ('plant', 'trajectory_generator', 'reference_model', 'adaptive_controller',
          'baseline_controller', 'command')

@@ -11,9 +11,9 @@ from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from wip_control import ros_io
-from wip_control.kinematics import Measurement
-from wip_control.layouts import ARRAY_LAYOUTS, JOINT_NAMES, WHEEL_TORQUE_LAYOUT
+from wip_control.ros import codecs, errors, scheduler
+from wip_control.wire.layouts import ARRAY_LAYOUTS, JOINT_NAMES, WHEEL_TORQUE_LAYOUT
+from wip_sim.kinematics import Measurement
 
 MEAS = Measurement(0.1, -0.2, 1.5, -2.5, 0.03, -0.4, 7.0, -8.0)
 
@@ -24,7 +24,7 @@ def assert_same_but_padding(ours: bytes, msg) -> None:
     theirs = bytearray(serialize_message(msg))
     mine = bytearray(ours)
     assert len(mine) == len(theirs)
-    pads = ros_io._padding(msg)
+    pads = codecs._padding(msg)
     assert pads, 'these messages do have padding'
     for start, end in pads:
         assert mine[start:end] == bytes(end - start)
@@ -35,7 +35,7 @@ def assert_same_but_padding(ours: bytes, msg) -> None:
 @pytest.mark.parametrize('topic', sorted(ARRAY_LAYOUTS))
 def test_array_template_bytes_equal_rclpy_serialization(topic):
     layout = ARRAY_LAYOUTS[topic]
-    codec = ros_io.ArrayCodec(layout)
+    codec = codecs.ArrayCodec(layout)
     values = [math.pi * (i + 1) for i in range(len(layout))]
     data = codec.encode(values)
     msg = deserialize_message(data, Float64MultiArray)
@@ -47,25 +47,25 @@ def test_array_template_bytes_equal_rclpy_serialization(topic):
 
 
 def test_array_decode_falls_back_and_rejects_with_reasons():
-    codec = ros_io.ArrayCodec(WHEEL_TORQUE_LAYOUT)
+    codec = codecs.ArrayCodec(WHEEL_TORQUE_LAYOUT)
     msg = codec.message([1.0, 2.0, 3.0])
     msg.layout.dim[0].stride = 7  # a different (valid) layout encoding: not the template
     assert codec.decode(serialize_message(msg)) == (1.0, 2.0, 3.0)
     msg.data = [1.0, math.nan, 3.0]
-    with pytest.raises(ros_io.InputError, match=r'non-finite value in .*tau_left'):
+    with pytest.raises(errors.InputError, match=r'non-finite value in .*tau_left'):
         codec.decode(serialize_message(msg))
     assert codec.decode(serialize_message(msg), finite=False)[0] == 1.0
     msg.data = [1.0, 2.0]
-    with pytest.raises(ros_io.InputError, match='2 elements, expected 3'):
+    with pytest.raises(errors.InputError, match='2 elements, expected 3'):
         codec.decode(serialize_message(msg))
     msg.layout.dim[1].label = 'torque [N*m]'
     msg.data = [1.0, 2.0, 3.0]
-    with pytest.raises(ros_io.InputError, match='labels'):
+    with pytest.raises(errors.InputError, match='labels'):
         codec.decode(serialize_message(msg))
 
 
 def test_joint_state_round_trip_and_any_joint_order():
-    codec = ros_io.JointStateCodec()
+    codec = codecs.JointStateCodec()
     t_ns = 12 * 10**9 + 345
     data = codec.encode(t_ns, MEAS)
     msg = deserialize_message(data, JointState)
@@ -89,26 +89,26 @@ def test_joint_state_round_trip_and_any_joint_order():
     (lambda m: setattr(m, 'velocity', [0.0, math.inf, 0.0]), 'non-finite'),
 ])
 def test_joint_state_rejections_name_the_problem(change, reason):
-    codec = ros_io.JointStateCodec()
+    codec = codecs.JointStateCodec()
     msg = deserialize_message(codec.encode(10, MEAS), JointState)
     change(msg)
-    with pytest.raises(ros_io.InputError, match=reason):
+    with pytest.raises(errors.InputError, match=reason):
         codec.decode(serialize_message(msg))
 
 
 def test_odometry_and_clock_round_trip():
-    odom = ros_io.OdometryCodec()
+    odom = codecs.OdometryCodec()
     t, x, y, yaw, v, w = odom.decode(odom.encode(5, 1.0, -2.0, -3.0, 0.25, -0.05))
     assert (t, x, y, v, w) == (5, 1.0, -2.0, 0.25, -0.05)
     assert yaw == pytest.approx(-3.0, abs=1e-15)
-    clock = ros_io.ClockCodec()
+    clock = codecs.ClockCodec()
     assert clock.decode(clock.encode(3 * 10**9 + 7)) == 3 * 10**9 + 7
 
 
 def test_periodic_reanchors_after_an_overrun_and_a_clock_jump():
     now = [0.0]
     calls = []
-    task = ros_io.Periodic(1.0, calls.append, lambda: now[0])
+    task = scheduler.Periodic(1.0, calls.append, lambda: now[0])
     now[0] = 1.2
     task.poll()
     assert calls == [pytest.approx(0.2)] and task.due == 2.0

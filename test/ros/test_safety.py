@@ -3,13 +3,12 @@
 
 from __future__ import annotations
 
+from conftest import load_json, node_status, PAPER, probe_cmd, start_graph, wait_file
 import numpy as np
 import pytest
 
-from wip_control.layouts import CONTROLLER_STATE_LAYOUT, TILT_REFERENCE_LAYOUT
-from wip_control.processes import wait_for
-
-from conftest import load_json, node_status, PAPER, probe_cmd, start_graph, wait_file
+from wip_control.tools.processes import wait_for
+from wip_control.wire.layouts import CONTROLLER_STATE_LAYOUT, TILT_REFERENCE_LAYOUT
 
 
 @pytest.mark.timeout(120)

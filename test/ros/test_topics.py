@@ -3,12 +3,11 @@ types, joint names, array labels and lengths, frames, /clock, /diagnostics of ev
 
 from __future__ import annotations
 
+from conftest import node_status, probe_cmd, start_graph, wait_file
 import pytest
 
-from wip_control import layouts
-from wip_control.ros_io import COUNTERS
-
-from conftest import node_status, probe_cmd, start_graph, wait_file
+from wip_control.ros.diagnostics import COUNTERS
+from wip_control.wire import layouts
 
 STACK = ('command', 'trajectory_generator', 'reference_model', 'adaptive_controller', 'plant')
 

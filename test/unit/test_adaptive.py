@@ -5,15 +5,23 @@ import math
 import numpy as np
 import pytest
 
-from wip_control.adaptive import AdaptiveController, AdaptiveParams, control_law, \
-    initial_state, switch
-from wip_control.baseline import BaselineController, BaselineParams
-from wip_control.kinematics import generalized_from_wheel_torques, Geometry, \
-    wheel_torques_from_generalized
-from wip_control.metrics import settled_time
-from wip_control.reference_model import LQRParams, LQRReferenceModel, ReferenceSample
+from wip_control.core.adaptive import (
+    AdaptiveController,
+    AdaptiveParams,
+    control_law,
+    initial_state,
+    switch,
+)
+from wip_control.core.baseline import BaselineController, BaselineParams
+from wip_control.core.metrics import settled_time
+from wip_control.core.reference_model import LQRParams, LQRReferenceModel, ReferenceSample
 from wip_sim.disturbances import DisturbanceParams, generalized_disturbance, NO_DISTURBANCE
 from wip_sim.integrate import plant_step
+from wip_sim.kinematics import (
+    generalized_from_wheel_torques,
+    Geometry,
+    wheel_torques_from_generalized,
+)
 from wip_sim.model import accelerations, coefficients, VehicleParams
 
 

@@ -5,9 +5,18 @@ from pathlib import Path
 import pytest
 import yaml
 
-from wip_control.config import ConfigError, flatten, flatten_mapping, load_config, \
-    NODE_CONFIGS, packaged_config, parameter_specs, read_sections, scenario_names, \
-    write_params_file
+from wip_control.core.config import (
+    ConfigError,
+    flatten,
+    flatten_mapping,
+    load_config,
+    NODE_CONFIGS,
+    packaged_config,
+    parameter_specs,
+    read_sections,
+    scenario_names,
+    write_params_file,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIGS = sorted((ROOT / 'config').glob('*.yaml'))

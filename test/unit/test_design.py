@@ -6,11 +6,21 @@ import math
 import numpy as np
 import pytest
 
-from wip_control.config import load_config, packaged_config
-from wip_control.design import cascade_eigenvalues, closed_loop_linearization, corner_plants, \
-    design_stabilized, DesignWeights, forward_beta, forward_cascade, ideal_agict_eigenvalues, \
-    nmp_zero, scaled_plants, tilt_reference_model
-from wip_control.reference_model import LQRParams
+from wip_control.core.config import load_config, packaged_config
+from wip_control.core.design import (
+    cascade_eigenvalues,
+    closed_loop_linearization,
+    corner_plants,
+    design_stabilized,
+    DesignWeights,
+    forward_beta,
+    forward_cascade,
+    ideal_agict_eigenvalues,
+    nmp_zero,
+    scaled_plants,
+    tilt_reference_model,
+)
+from wip_control.core.reference_model import LQRParams
 from wip_sim.model import accelerations, VehicleParams
 
 

@@ -3,8 +3,14 @@
 import numpy as np
 import pytest
 
-from wip_control.honn import AGICT, AGICTParams, DesiredForward, HONNBasis, lyapunov_P_W, \
-    monomial_exponents
+from wip_control.core.honn import (
+    AGICT,
+    AGICTParams,
+    DesiredForward,
+    HONNBasis,
+    lyapunov_P_W,
+    monomial_exponents,
+)
 
 
 def test_lyapunov_equation_residual_is_zero_and_P_W_positive_definite():

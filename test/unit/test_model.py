@@ -5,10 +5,18 @@ import math
 import numpy as np
 import pytest
 
-from wip_sim.disturbances import generalized_disturbance, NO_DISTURBANCE, DisturbanceParams
+from wip_sim.disturbances import DisturbanceParams, generalized_disturbance, NO_DISTURBANCE
 from wip_sim.integrate import plant_step, rk4_step
-from wip_sim.model import accelerations, coefficients, coriolis_matrix, energy, mass_matrix, \
-    state_derivative, subsystem_form, VehicleParams
+from wip_sim.model import (
+    accelerations,
+    coefficients,
+    coriolis_matrix,
+    energy,
+    mass_matrix,
+    state_derivative,
+    subsystem_form,
+    VehicleParams,
+)
 
 PAPER = VehicleParams()
 CONVENTIONS = [PAPER, VehicleParams(inertia_convention='physical')]

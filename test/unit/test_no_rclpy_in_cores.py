@@ -1,17 +1,27 @@
 """Guard: every pure core imports with rclpy (and every ROS message package) blocked."""
 
+from pathlib import Path
 import subprocess
 import sys
 
-CORES = [
-    'wip_sim', 'wip_sim.model', 'wip_sim.disturbances', 'wip_sim.integrate', 'wip_sim.simulator',
-    'wip_control', 'wip_control.layouts', 'wip_control.kinematics', 'wip_control.reference_model',
-    'wip_control.adaptive', 'wip_control.honn', 'wip_control.baseline', 'wip_control.commands',
-    'wip_control.safety', 'wip_control.config', 'wip_control.stack', 'wip_control.metrics',
-    'wip_control.closed_loop', 'wip_control.paper', 'wip_control.figures',
-]
-OPTIONAL_CORES = ['wip_control.design', 'wip_control.sweep', 'wip_control.bag.reader',
-                  'wip_control.bag.writer', 'wip_control.bag.recover', 'wip_control.plot']
+#: Every module of the pure layers (whole folders, not a hand-kept list), and the pure tools.
+PURE_FOLDERS = ('wip_sim', 'wip_control/core', 'wip_control/wire', 'wip_control/bag')
+PURE_TOOLS = ['wip_control', 'wip_control.tools.paper', 'wip_control.tools.figures',
+              'wip_control.tools.sweep', 'wip_control.tools.plot', 'wip_control.tools.processes',
+              'wip_control.tools.executables']
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def pure_modules() -> list[str]:
+    mods = []
+    for folder in PURE_FOLDERS:
+        for path in sorted((ROOT / folder).rglob('*.py')):
+            parts = list(path.relative_to(ROOT).with_suffix('').parts)
+            if parts[-1] == '__init__':
+                parts.pop()
+            mods.append('.'.join(parts))
+    return mods
+
 
 BLOCKER = """
 import importlib.abc, importlib.util, sys
@@ -25,15 +35,20 @@ class Block(importlib.abc.MetaPathFinder):
 sys.meta_path.insert(0, Block())
 import importlib
 for mod in sys.argv[1:]:
-    if importlib.util.find_spec(mod) is None:
-        continue
     importlib.import_module(mod)
 print('ok')
 """
 
 
+def test_the_folder_walk_finds_every_layer():
+    mods = pure_modules()
+    for folder in PURE_FOLDERS:
+        assert any(m.startswith(folder.replace('/', '.') + '.') for m in mods), folder
+    assert 'wip_control.core.stack' in mods and 'wip_sim.kinematics' in mods
+
+
 def test_every_core_imports_without_rclpy():
-    result = subprocess.run([sys.executable, '-c', BLOCKER, *CORES, *OPTIONAL_CORES],
+    result = subprocess.run([sys.executable, '-c', BLOCKER, *pure_modules(), *PURE_TOOLS],
                             capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == 'ok'

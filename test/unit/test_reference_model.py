@@ -5,8 +5,12 @@ import math
 import numpy as np
 import pytest
 
-from wip_control.reference_model import algebraic_solution, LQRParams, LQRReferenceModel, \
-    solve_backward
+from wip_control.core.reference_model import (
+    algebraic_solution,
+    LQRParams,
+    LQRReferenceModel,
+    solve_backward,
+)
 
 
 def test_long_horizon_riccati_approaches_the_algebraic_solution():

@@ -2,8 +2,8 @@
 
 import json
 
-from wip_control.paper import main
-from wip_control.metrics import METRIC_KEYS
+from wip_control.core.metrics import METRIC_KEYS
+from wip_control.tools.paper import main
 
 
 def test_wip_paper_writes_one_metrics_object_per_run(tmp_path):

@@ -1,12 +1,13 @@
-"""The stabilised tilt-reference law of :mod:`wip_control.honn` (README "Beyond the paper")."""
+"""The stabilised tilt-reference law of :mod:`wip_control.core.honn` (README "Beyond the
+paper")."""
 
 import math
 
 import numpy as np
 import pytest
 
-from wip_control.config import load_config, packaged_config
-from wip_control.honn import AGICT, AGICTParams, DesiredForward, initial_state
+from wip_control.core.config import load_config, packaged_config
+from wip_control.core.honn import AGICT, AGICTParams, DesiredForward, initial_state
 
 REST = DesiredForward(0.0, 0.0, 0.0)
 

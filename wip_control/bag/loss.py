@@ -20,9 +20,9 @@ caching the header of the last message per topic so the common case is one byte 
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import math
 import struct
-from dataclasses import dataclass
 
 _U32 = struct.Struct('<I')
 _F64 = struct.Struct('<d')

@@ -18,9 +18,9 @@ channel's ``offered_qos_profiles`` metadata as a *string* holding the same list 
 
 from __future__ import annotations
 
-import os
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+import os
 from pathlib import Path
 from typing import Any
 

@@ -18,14 +18,14 @@ No rclpy import; ``ament_index_python`` locates the package share directories.
 
 from __future__ import annotations
 
+from functools import lru_cache
 import json
+from pathlib import Path
 import re
 import sys
-from functools import lru_cache
-from pathlib import Path
 from typing import NamedTuple
 
-from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
 
 from .metadata import BagError
 

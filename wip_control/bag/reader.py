@@ -4,32 +4,33 @@
 iterates messages in log-time order (ties in file order) as raw CDR bytes or decoded with the
 schemas stored in the file (``mcap-ros2-support``). :func:`float_array_fields` turns one of the
 stack's ``std_msgs/Float64MultiArray`` topics into ``{label: numpy array}`` using the labels the
-messages carry in ``layout.dim`` (see :mod:`wip_control.layouts`); it decodes that type directly
+messages carry in ``layout.dim`` (see :mod:`wip_control.wire.layouts`); it decodes that type
+directly
 with NumPy (about 1.6x the generic decoder; reading the MCAP records dominates).
 """
 
 from __future__ import annotations
 
-import os
-import struct
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
+import os
 from pathlib import Path
-from typing import IO, Any, NamedTuple, Self
+import struct
+from typing import Any, IO, NamedTuple, Self
 
-import numpy as np
 from mcap.exceptions import McapError
-from mcap.reader import McapReader, make_reader
+from mcap.reader import make_reader, McapReader
 from mcap.records import Channel, Schema
 from mcap.summary import Summary
 from mcap_ros2.decoder import DecoderFactory
+import numpy as np
 
 from .metadata import (
-    METADATA_FILE,
     BagError,
     BagMetadata,
-    QosProfile,
+    METADATA_FILE,
     parse_qos_profiles,
+    QosProfile,
 )
 
 FLOAT64_MULTIARRAY = 'std_msgs/msg/Float64MultiArray'

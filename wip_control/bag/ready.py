@@ -18,9 +18,9 @@ nodes, waits until each topic it needs shows ``publishers >= 1``, then lets the 
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping
 import json
 import os
-from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -53,7 +53,7 @@ def read_ready_file(path: str | os.PathLike[str]) -> dict[str, Any] | None:
 def recording_with_publishers(path: str | os.PathLike[str],
                               topics: Iterable[str] = ()) -> dict[str, Any] | None:
     """The ready document if the recorder is recording and every topic in ``topics`` has a
-    matched publisher; ``None`` otherwise. Use as a :func:`wip_control.processes.wait_for`
+    matched publisher; ``None`` otherwise. Use as a :func:`wip_control.tools.processes.wait_for`
     predicate.
     """
     document = read_ready_file(path)

@@ -12,24 +12,24 @@ and a new ``metadata.yaml``; the original file is kept as ``<file>.bak`` unless 
 
 from __future__ import annotations
 
-import os
-import shutil
-import struct
-import zlib
 from collections import Counter
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from io import BytesIO
+import os
 from pathlib import Path
+import shutil
+import struct
+import zlib
 
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, Header, Message, Metadata, Schema
 
-from .metadata import METADATA_FILE, BagError, BagMetadata
+from .metadata import BagError, BagMetadata, METADATA_FILE
 from .reader import find_mcap
-from .writer import ROSBAG2_METADATA_RECORD, BagWriter
+from .writer import BagWriter, ROSBAG2_METADATA_RECORD
 
 MAGIC = b'\x89MCAP0\r\n'
 _RECORD_HEAD = struct.Struct('<BQ')  # opcode, body length

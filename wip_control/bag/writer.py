@@ -17,28 +17,28 @@ rebuilds the summary. A chunk also closes by itself once it exceeds ``chunk_size
 
 from __future__ import annotations
 
-import os
-import shutil
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from importlib.metadata import PackageNotFoundError, version
+import os
 from pathlib import Path
+import shutil
 from typing import IO, Self
 
 from mcap.writer import CompressionType, IndexType, Writer
 
 from . import msgdefs
 from .metadata import (
-    METADATA_FILE,
-    SERIALIZATION_FORMAT,
     BagError,
     BagMetadata,
-    QosProfile,
-    TopicRecord,
     dump_qos_profiles,
     mcap_file_name,
+    METADATA_FILE,
     parse_qos_profiles,
+    QosProfile,
+    SERIALIZATION_FORMAT,
     summarize,
+    TopicRecord,
 )
 
 PROFILE = 'ros2'

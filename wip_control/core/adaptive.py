@@ -1,0 +1,269 @@
+"""Variable-structure adaptive model-reference controller of the yaw and tilt subsystem
+(eqs 36-50).
+
+Symbols (``xi = [yaw, tilt]``, rad; all 2-vectors or 2x2):
+
+* tracking error ``e = xi - xi_d`` (eq 25) and the reference model of
+  :mod:`wip_control.core.reference_model`; ``C_m = M_d^-1 C_d``, ``K_m = M_d^-1 K_r``,
+  ``K_eta = M_d^-1`` (eq 40);
+* augmented matching error ``w_bar = e_ddot + C_m e_dot + K_m e + K_eta eta`` (eq 40);
+* factorisation: eqs 41-42 ask for ``Lambda + Gamma = C_m`` and ``Gamma Lambda + Lambda_dot = K_m``
+  with both positive definite; for the Section VI gains that Riccati-type equation has no such
+  solution (it escapes). We keep ``Gamma`` constant (``gamma_z``), set ``Lambda = C_m - Gamma`` and
+  feed the residual through the filter, which keeps ``w_bar = z_dot + Gamma z`` (eq 44) exact::
+
+      eta_l_dot = -Gamma eta_l + K_eta eta + (K_m - Lambda_dot - Gamma Lambda) e
+
+* filtered error ``z = e_dot + Lambda e + eta_l`` (eq 43);
+  ``xi_r_dot = xi_d_dot - Lambda e - eta_l``
+  and ``xi_r_ddot = xi_d_ddot - Lambda e_dot - Lambda_dot e - eta_l_dot`` (eq 48 with the missing
+  ``-Lambda_dot e``);
+* control ``tau = -Y Theta_hat - K sgn(z)`` (eqs 45-47) with row ``i`` of ``Y`` (derived from
+  eq 53; eq 49 is garbled) ``sgn(z_i) [|xi_r_ddot|, |xi_dot| |xi_r_dot|, |xi| |xi_dot|, 1]``;
+* update ``Theta_hat_dot = Gamma_Theta^-1 Y^T z`` (eq 50).
+
+``tau`` is the input of eq 22, ``[tau1, -tau2]``. Remark 6: ``sgn`` may be replaced by
+``tanh(z / eps)`` or ``sat(z / eps)``; ``eps`` is ``boundary_width``. Optional robustness
+modifications, all off in the paper configuration: a dead zone on the update (``|z| <
+theta_deadzone``), a leakage towards the initial estimate and an upper bound (projection).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from wip_control.core.reference_model import ReferenceSample
+
+SWITCHING = ('sign', 'tanh', 'sat')
+
+
+def _vector(name: str, value: object, n: int, minimum: float, strict: bool) -> tuple:
+    if not isinstance(value, (list, tuple)) or len(value) != n:
+        raise ValueError(f'{name} must be a list of {n} numbers, got {value!r}')
+    out = []
+    for i, v in enumerate(value):
+        if not isinstance(v, (int, float)) or isinstance(v, bool) or math.isnan(v):
+            raise ValueError(f'{name}[{i}] must be a number, got {v!r}')
+        if (strict and v <= minimum) or (not strict and v < minimum):
+            raise ValueError(f'{name}[{i}] must be {">" if strict else ">="} {minimum}, '
+                             f'got {v!r}')
+        out.append(float(v))
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class AdaptiveParams:
+    """Gains of the adaptive controller (Section VI values as defaults).
+
+    Parameters
+    ----------
+    K : (float, float)
+        Diagonal of the switching gain ``K`` (eq 46), N*m. Paper: diag[40, 50].
+    gamma_theta : 4 floats
+        Diagonal of ``Gamma_Theta`` (eq 50). The paper prints ``diag[2, 2]`` for a 4-vector
+        ``Theta``; we use 2 for every element.
+    theta0 : 4 floats
+        Initial ``Theta_hat``. Paper: [0.27, 0.28, 0.16, 0.25].
+    gamma_z : (float, float)
+        Constant ``Gamma`` of the ``eta_l`` filter and of ``w_bar = z_dot + Gamma z``, 1/s.
+    switching : str
+        ``'sign'`` (eq 46 literal), ``'tanh'`` or ``'sat'`` (Remark 6).
+    boundary_width : float
+        ``eps`` of ``tanh(z/eps)`` / ``sat(z/eps)``, rad/s.
+    theta_deadzone : float
+        No adaptation while ``|z|_inf < theta_deadzone`` (0: off).
+    theta_leakage : float
+        ``-theta_leakage (Theta_hat - theta0)`` added to the update, 1/s (0: off).
+    theta_max : float
+        Upper bound of every ``Theta_hat`` element (inf: off).
+    """
+
+    K: tuple[float, float] = (40.0, 50.0)
+    gamma_theta: tuple[float, float, float, float] = (2.0, 2.0, 2.0, 2.0)
+    theta0: tuple[float, float, float, float] = (0.27, 0.28, 0.16, 0.25)
+    gamma_z: tuple[float, float] = (0.5, 0.5)
+    switching: str = 'tanh'
+    boundary_width: float = 3e-3
+    theta_deadzone: float = 0.0
+    theta_leakage: float = 0.0
+    theta_max: float = math.inf
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, 'K', _vector('adaptive.K', self.K, 2, 0.0, True))
+        object.__setattr__(self, 'gamma_theta',
+                           _vector('adaptive.gamma_theta', self.gamma_theta, 4, 0.0, True))
+        object.__setattr__(self, 'theta0', _vector('adaptive.theta0', self.theta0, 4, 0.0, False))
+        object.__setattr__(self, 'gamma_z',
+                           _vector('adaptive.gamma_z', self.gamma_z, 2, 0.0, True))
+        if self.switching not in SWITCHING:
+            raise ValueError(f'adaptive.switching must be one of {SWITCHING}, '
+                             f'got {self.switching!r}')
+        for name in ('boundary_width', 'theta_deadzone', 'theta_leakage'):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0.0:
+                raise ValueError(f'adaptive.{name} must be finite and >= 0, got {v!r}')
+        if self.switching != 'sign' and self.boundary_width <= 0.0:
+            raise ValueError('adaptive.boundary_width must be > 0 with switching '
+                             f'{self.switching!r}')
+        if not isinstance(self.theta_max, (int, float)) or math.isnan(self.theta_max) \
+                or self.theta_max <= 0.0:
+            raise ValueError(f'adaptive.theta_max must be > 0, got {self.theta_max!r}')
+
+
+def switch(z: float, mode: str, eps: float) -> float:
+    """``sgn(z)``, ``tanh(z/eps)`` or ``sat(z/eps)`` (Remark 6)."""
+    if mode == 'sign':
+        return 1.0 if z > 0.0 else (-1.0 if z < 0.0 else 0.0)
+    if mode == 'tanh':
+        return math.tanh(z / eps)
+    r = z / eps
+    return 1.0 if r > 1.0 else (-1.0 if r < -1.0 else r)
+
+
+# Controller state vector: Theta_hat (4) then eta_l (2).
+STATE_SIZE = 6
+
+
+class AdaptiveOutput(NamedTuple):
+    """One evaluation of the control law."""
+
+    tau: np.ndarray        # [tau1, -tau2]: input of eq 22
+    tau1: float            # yaw moment, N*m
+    tau2: float            # forward force, N
+    z: np.ndarray          # filtered matching error (eq 43), rad/s
+    e: np.ndarray          # tracking error (eq 25), rad
+    theta_hat: np.ndarray  # current estimate
+    eta_l: np.ndarray
+    state_dot: np.ndarray  # [Theta_hat_dot, eta_l_dot]
+
+
+def initial_state(p: AdaptiveParams) -> np.ndarray:
+    """``[Theta_hat(0), eta_l(0)] = [theta0, 0, 0]``."""
+    return np.concatenate([np.asarray(p.theta0, dtype=float), np.zeros(2)])
+
+
+def control_law(state: np.ndarray, xi: np.ndarray, xi_dot: np.ndarray, ref: ReferenceSample,
+                p: AdaptiveParams) -> AdaptiveOutput:
+    """Evaluate eqs 40-50 at one instant (pure: returns the state derivative, mutates nothing).
+
+    Parameters
+    ----------
+    state : ndarray (6,)
+        ``[Theta_hat (4), eta_l (2)]``.
+    xi, xi_dot : ndarray (2,)
+        Measured ``[yaw, tilt]`` (rad) and their rates (rad/s).
+    ref : ReferenceSample
+        Reference model at the same instant.
+    """
+    # Plain-float 2x2 algebra: several times faster than NumPy at this size (DESIGN.md).
+    th0, th1, th2, th3, el0, el1 = state.tolist()
+    (m00, m01), (m10, m11) = ref.M_d.tolist()
+    det = m00 * m11 - m01 * m10
+    i00, i01, i10, i11 = m11 / det, -m01 / det, -m10 / det, m00 / det  # M_d^-1
+    (c00, c01), (c10, c11) = ref.C_d.tolist()
+    (k00, k01), (k10, k11) = ref.K_r.tolist()
+    (d00, d01), (d10, d11) = ref.C_d_dot.tolist()
+    g0, g1 = p.gamma_z
+    # C_m = M_d^-1 C_d, K_m = M_d^-1 K_r, Lambda = C_m - Gamma, Lambda_dot = M_d^-1 C_d_dot.
+    L00 = i00 * c00 + i01 * c10 - g0
+    L01 = i00 * c01 + i01 * c11
+    L10 = i10 * c00 + i11 * c10
+    L11 = i10 * c01 + i11 * c11 - g1
+    Km00 = i00 * k00 + i01 * k10
+    Km01 = i00 * k01 + i01 * k11
+    Km10 = i10 * k00 + i11 * k10
+    Km11 = i10 * k01 + i11 * k11
+    Ld00 = i00 * d00 + i01 * d10
+    Ld01 = i00 * d01 + i01 * d11
+    Ld10 = i10 * d00 + i11 * d10
+    Ld11 = i10 * d01 + i11 * d11
+    x0, x1 = float(xi[0]), float(xi[1])
+    xd0, xd1 = float(xi_dot[0]), float(xi_dot[1])
+    r0, r1 = ref.xi_d.tolist()
+    rd0, rd1 = ref.xi_d_dot.tolist()
+    rdd0, rdd1 = ref.xi_d_ddot.tolist()
+    eta0, eta1 = ref.eta.tolist()
+    e0, e1 = x0 - r0, x1 - r1
+    ed0, ed1 = xd0 - rd0, xd1 - rd1
+    # Residual gain R = K_m - Lambda_dot - Gamma Lambda.
+    R00 = Km00 - Ld00 - g0 * L00
+    R01 = Km01 - Ld01 - g0 * L01
+    R10 = Km10 - Ld10 - g1 * L10
+    R11 = Km11 - Ld11 - g1 * L11
+    eld0 = -g0 * el0 + i00 * eta0 + i01 * eta1 + R00 * e0 + R01 * e1
+    eld1 = -g1 * el1 + i10 * eta0 + i11 * eta1 + R10 * e0 + R11 * e1
+    Le0 = L00 * e0 + L01 * e1
+    Le1 = L10 * e0 + L11 * e1
+    z0 = ed0 + Le0 + el0
+    z1 = ed1 + Le1 + el1
+    xr_d0 = rd0 - Le0 - el0
+    xr_d1 = rd1 - Le1 - el1
+    xr_dd0 = rdd0 - (L00 * ed0 + L01 * ed1) - (Ld00 * e0 + Ld01 * e1) - eld0
+    xr_dd1 = rdd1 - (L10 * ed0 + L11 * ed1) - (Ld10 * e0 + Ld11 * e1) - eld1
+    n_xi_dot = math.hypot(xd0, xd1)
+    phi0 = math.hypot(xr_dd0, xr_dd1)
+    phi1 = n_xi_dot * math.hypot(xr_d0, xr_d1)
+    phi2 = math.hypot(x0, x1) * n_xi_dot
+    phi3 = 1.0
+    sig0 = switch(z0, p.switching, p.boundary_width)
+    sig1 = switch(z1, p.switching, p.boundary_width)
+    gain = phi0 * th0 + phi1 * th1 + phi2 * th2 + phi3 * th3
+    K0, K1 = p.K
+    tau0 = -sig0 * (gain + K0)  # -Y Theta_hat - K sgn(z)
+    tau1_ = -sig1 * (gain + K1)
+    # Theta_hat_dot = Gamma_Theta^-1 Y^T z, with Y^T z = phi * sum_i sig_i z_i.
+    yz = sig0 * z0 + sig1 * z1
+    gt = p.gamma_theta
+    theta_dot = [phi0 * yz / gt[0], phi1 * yz / gt[1], phi2 * yz / gt[2], phi3 * yz / gt[3]]
+    theta_hat = [th0, th1, th2, th3]
+    if p.theta_deadzone > 0.0 and max(abs(z0), abs(z1)) < p.theta_deadzone:
+        theta_dot = [0.0, 0.0, 0.0, 0.0]
+    if p.theta_leakage > 0.0:
+        theta_dot = [d - p.theta_leakage * (th - t0)
+                     for d, th, t0 in zip(theta_dot, theta_hat, p.theta0)]
+    if math.isfinite(p.theta_max):
+        theta_dot = [0.0 if (th >= p.theta_max and d > 0.0) else d
+                     for d, th in zip(theta_dot, theta_hat)]
+    return AdaptiveOutput(np.array([tau0, tau1_]), tau0, -tau1_, np.array([z0, z1]),
+                          np.array([e0, e1]), np.array(theta_hat), np.array([el0, el1]),
+                          np.array(theta_dot + [eld0, eld1]))
+
+
+class AdaptiveController:
+    """Sampled form of :func:`control_law`: one call per control period.
+
+    The internal state advances by explicit Euler over the interval since the previous call,
+    using the derivative computed then (the inputs are held over the period, as in the plant's
+    zero-order hold). ``w_bar`` is estimated by a backward difference of ``z`` (eq 44).
+    """
+
+    def __init__(self, params: AdaptiveParams) -> None:
+        self.params = params
+        self.state = initial_state(params)
+        self._t_prev: float | None = None
+        self._dot_prev = np.zeros(STATE_SIZE)
+        self._z_prev = np.zeros(2)
+        self.w_bar = np.zeros(2)
+
+    def step(self, t: float, xi: np.ndarray, xi_dot: np.ndarray,
+             ref: ReferenceSample) -> AdaptiveOutput:
+        """Advance to time ``t`` (s) and evaluate the law there."""
+        dt = 0.0
+        if self._t_prev is not None:
+            dt = t - self._t_prev
+            if dt < 0.0:
+                raise ValueError(f'time went backwards: {t} < {self._t_prev}')
+            self.state = self.state + dt * self._dot_prev
+            if math.isfinite(self.params.theta_max):
+                self.state[:4] = np.minimum(self.state[:4], self.params.theta_max)
+        out = control_law(self.state, xi, xi_dot, ref, self.params)
+        if dt > 0.0:
+            self.w_bar = (out.z - self._z_prev) / dt + np.asarray(self.params.gamma_z) * out.z
+        self._t_prev = t
+        self._dot_prev = out.state_dot
+        self._z_prev = out.z
+        return out

@@ -1,0 +1,243 @@
+"""The whole closed loop in one process, in two forms.
+
+* :func:`run_continuous`: plant, controller, reference model and trajectory generator states
+  are one vector integrated by RK4 (the paper's simulation). Its step is
+  ``sim.continuous_step`` (``sim.control_period`` when 0).
+* :func:`run_sampled`: what the ROS graph does. Once per control period ``Tc`` the plant's
+  measurement goes through the same one-step cores the nodes run
+  (:mod:`wip_control.core.stack`): trajectory generator -> reference model -> controller; the
+  torque is held over the period while the plant takes ``sim.substeps`` RK4 steps. The
+  controllers' internal states advance by explicit Euler between samples, so the sampled form
+  converges to the continuous one as ``Tc -> 0`` (first order).
+
+Both return a :class:`RunResult` with the time series of every signal of Figs 5-10 and the
+metrics of :mod:`wip_control.core.metrics`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+import math
+import time
+from typing import Any
+
+import numpy as np
+
+from wip_control.core import adaptive as adaptive_core
+from wip_control.core.baseline import BaselineController
+from wip_control.core.commands import shaper_law
+from wip_control.core.config import CONTROLLERS, StackConfig
+from wip_control.core.honn import AGICT, DesiredForward
+from wip_control.core.honn import initial_state as agict_initial_state
+from wip_control.core.metrics import compute_metrics
+from wip_control.core.reference_model import LQRReferenceModel
+from wip_control.core.stack import (
+    AdaptiveTorqueController,
+    BaselineTorqueController,
+    ReferenceGenerator,
+    TrajectoryGenerator,
+)
+from wip_sim.disturbances import generalized_disturbance
+from wip_sim.integrate import rk4_step
+from wip_sim.kinematics import (
+    generalized_from_wheel_torques,
+    Geometry,
+    wheel_torques_from_generalized,
+)
+from wip_sim.model import state_derivative, STATE_NAMES
+from wip_sim.simulator import Simulator
+
+MODES = ('continuous', 'sampled')
+
+# Recorded signals, one value per sample (SI units; see README for the figure mapping).
+SIGNALS = ('t',) + STATE_NAMES + (
+    'yaw_d', 'yaw_rate_d', 'tilt_d', 'tilt_rate_d', 'tilt_acc_d', 'x_d', 'v_d', 'x_r', 'v_r',
+    'w_norm', 'z_yaw', 'z_tilt', 'theta_hat_0', 'theta_hat_1', 'theta_hat_2', 'theta_hat_3',
+    'tau1', 'tau2', 'tau_left', 'tau_right', 'cmd_v', 'cmd_omega')
+
+CommandSource = Callable[[int, float], tuple[float, float]]
+
+
+@dataclass
+class RunResult:
+    """Time series and metrics of one run."""
+
+    name: str
+    controller: str
+    mode: str
+    signals: dict[str, np.ndarray]
+    fell: bool
+    metrics: dict[str, Any]
+    wall_time: float  # s spent in the loop (excluding set-up)
+    setup_time: float  # s spent building the cores (Riccati solve included)
+    steps: int
+
+
+def _with_duration(cfg: StackConfig, duration: float | None) -> StackConfig:
+    if duration is None:
+        return cfg
+    plant = replace(cfg.plant, sim=replace(cfg.plant.sim, duration=float(duration)))
+    return replace(cfg, plant=plant)
+
+
+def _finish(name: str, controller: str, mode: str, rows: list[list[float]], fell: bool,
+            wall: float, setup: float, steps: int) -> RunResult:
+    data = np.array(rows, dtype=float).reshape(-1, len(SIGNALS))
+    signals = {k: data[:, i] for i, k in enumerate(SIGNALS)}
+    return RunResult(name, controller, mode, signals, fell, compute_metrics(signals, fell),
+                     wall, setup, steps)
+
+
+def profile_command(cfg: StackConfig) -> CommandSource:
+    """The scenario's command profile as a per-step source."""
+    profile = cfg.command.profile
+    return lambda k, t: profile(t)
+
+
+def run_sampled(cfg: StackConfig, controller: str = 'adaptive', duration: float | None = None,
+                command: CommandSource | None = None, name: str | None = None) -> RunResult:
+    """The sampled closed loop (the ROS graph's arithmetic, in one process).
+
+    Parameters
+    ----------
+    cfg : StackConfig
+    controller : str
+        ``'adaptive'`` or ``'baseline'``.
+    duration : float, optional
+        Overrides ``plant.sim.duration``, s.
+    command : callable, optional
+        ``(step index, t) -> (v, omega)``: the command the trajectory generator applies at each
+        step (default: the scenario profile at ``t``).
+    """
+    if controller not in CONTROLLERS:
+        raise ValueError(f'controller must be one of {CONTROLLERS}, got {controller!r}')
+    cfg = _with_duration(cfg, duration)
+    command = command or profile_command(cfg)
+    t_setup = time.perf_counter()
+    p = cfg.plant
+    sim = Simulator(p.vehicle, p.disturbance, p.initial, p.sim)
+    traj = TrajectoryGenerator(cfg.trajectory_generator)
+    ref_gen = ReferenceGenerator(cfg.reference_model) if controller == 'adaptive' else None
+    ctrl: AdaptiveTorqueController | BaselineTorqueController
+    if controller == 'adaptive':
+        ctrl = AdaptiveTorqueController(cfg.adaptive_controller)
+    else:
+        ctrl = BaselineTorqueController(cfg.baseline_controller)
+    steps = p.sim.steps
+    rows: list[list[float]] = []
+    fell = False
+    t_start = time.perf_counter()
+    for k in range(steps + 1):
+        t = sim.t
+        meas = sim.measurement()
+        v_cmd, w_cmd = command(k, t)
+        ts = traj.step(t, meas, v_cmd, w_cmd, False)
+        if ref_gen is not None:
+            out = ctrl.step(t, meas, ref_gen.step(ts))  # type: ignore[arg-type]
+        else:
+            out = ctrl.step(t, meas, ts)  # type: ignore[arg-type]
+        x = sim.state
+        rows.append([t, *x, ts.yaw_d, ts.yaw_rate_d, ts.tilt_d, ts.tilt_rate_d, ts.tilt_acc_d,
+                     ts.x_d, ts.v_d, ts.x_r, ts.v_r, ts.w_norm, out.z_yaw, out.z_tilt,
+                     out.theta_hat_0, out.theta_hat_1, out.theta_hat_2, out.theta_hat_3,
+                     out.tau1, out.tau2, out.tau_left, out.tau_right, v_cmd, w_cmd])
+        if sim.fallen:
+            fell = True
+            break
+        if k < steps:
+            sim.step(out.tau_left, out.tau_right)
+    wall = time.perf_counter() - t_start
+    return _finish(name or controller, controller, 'sampled', rows, fell, wall,
+                   t_start - t_setup, steps)
+
+
+def run_continuous(cfg: StackConfig, controller: str = 'adaptive',
+                   duration: float | None = None, name: str | None = None) -> RunResult:
+    """The continuous closed loop: one state vector, RK4 with step ``sim.continuous_step``.
+
+    The torque supervisor's saturation applies; a fall ends the run (as in the sampled form).
+    """
+    if controller not in CONTROLLERS:
+        raise ValueError(f'controller must be one of {CONTROLLERS}, got {controller!r}')
+    cfg = _with_duration(cfg, duration)
+    t_setup = time.perf_counter()
+    p = cfg.plant
+    vehicle, dist = p.vehicle, p.disturbance
+    tcfg = cfg.trajectory_generator
+    agict = AGICT(tcfg.agict)
+    shaping = tcfg.shaping
+    profile = cfg.command.profile
+    lqr = LQRReferenceModel(cfg.reference_model.lqr)
+    acfg = cfg.adaptive_controller
+    bcfg = cfg.baseline_controller
+    baseline = BaselineController(bcfg.baseline)
+    geometry: Geometry = (acfg if controller == 'adaptive' else bcfg).geometry
+    limit = (acfg if controller == 'adaptive' else bcfg).safety.torque_limit
+    x0 = p.initial.vector()
+    v0, w0 = profile(0.0)
+    s_state0 = [v0 if shaping.enabled else 0.0, w0 if shaping.enabled else 0.0, x0[1],
+                shaping.yaw0]
+    a_state0 = agict_initial_state(tcfg.agict, x0[1], x0[4])
+    c_state0 = adaptive_core.initial_state(acfg.adaptive)
+    n_p, n_c, n_a = len(x0), len(c_state0), len(a_state0)
+    i_c, i_a, i_s = n_p, n_p + n_c, n_p + n_c + n_a
+    X = np.concatenate([x0, c_state0, a_state0, s_state0])
+
+    def evaluate(t: float, X: np.ndarray) -> tuple[np.ndarray, list[float]]:
+        x = X[:n_p]
+        yaw, s, tilt, omega, v, tilt_rate = x[0], x[1], x[2], x[3], x[4], x[5]
+        v_cmd, w_cmd = profile(t)
+        d, s_dot = shaper_law(X[i_s:], v_cmd, w_cmd, False, shaping)
+        g = agict.law(X[i_a:i_s], DesiredForward(d.x_d, d.v_d, d.a_d), s, v, tilt, tilt_rate)
+        if controller == 'adaptive':
+            ref = lqr.sample(t, np.array([d.yaw_d, g.tilt_d]),
+                             np.array([d.yaw_rate_d, g.tilt_rate_d]),
+                             np.array([d.yaw_acc_d, g.tilt_acc_d]))
+            out = adaptive_core.control_law(X[i_c:i_a], np.array([yaw, tilt]),
+                                            np.array([omega, tilt_rate]), ref, acfg.adaptive)
+            tau1, tau2, c_dot = out.tau1, out.tau2, out.state_dot
+            z, theta = out.z, out.theta_hat
+        else:
+            b = baseline.step(t, yaw, tilt, omega, tilt_rate, d.yaw_d, d.yaw_rate_d,
+                              d.yaw_acc_d, g.tilt_d, g.tilt_rate_d, g.tilt_acc_d)
+            tau1, tau2, c_dot = b.tau1, b.tau2, np.zeros(n_c)
+            z, theta = (math.nan, math.nan), (math.nan,) * 4
+        tau_l, tau_r = wheel_torques_from_generalized(tau1, tau2, geometry)
+        tau_l = min(max(tau_l, -limit), limit)
+        tau_r = min(max(tau_r, -limit), limit)
+        u1, u2 = generalized_from_wheel_torques(tau_l, tau_r, geometry)
+        fd = generalized_disturbance(t, yaw, dist)
+        x_dot = state_derivative(x, u1, u2, fd, vehicle)
+        row = [t, *x, d.yaw_d, d.yaw_rate_d, g.tilt_d, g.tilt_rate_d, g.tilt_acc_d, d.x_d,
+               d.v_d, g.x_r, g.v_r, g.w_norm, z[0], z[1], *theta, tau1, tau2, tau_l, tau_r,
+               v_cmd, w_cmd]
+        return np.concatenate([x_dot, c_dot, g.state_dot, s_dot]), row
+
+    dt = p.sim.continuous_step or p.sim.control_period
+    steps = int(round(p.sim.duration / dt))
+    rows: list[list[float]] = []
+    fell = False
+    t_start = time.perf_counter()
+    for k in range(steps + 1):
+        t = k * dt
+        _, row = evaluate(t, X)
+        rows.append(row)
+        if abs(X[2]) > p.sim.fall_tilt:
+            fell = True
+            break
+        if k < steps:
+            X = rk4_step(lambda tt, XX: evaluate(tt, XX)[0], t, X, dt)
+    wall = time.perf_counter() - t_start
+    return _finish(name or controller, controller, 'continuous', rows, fell, wall,
+                   t_start - t_setup, steps)
+
+
+def run(cfg: StackConfig, controller: str = 'adaptive', mode: str = 'sampled',
+        duration: float | None = None, name: str | None = None) -> RunResult:
+    """Dispatch to :func:`run_sampled` or :func:`run_continuous`."""
+    if mode == 'sampled':
+        return run_sampled(cfg, controller, duration, name=name)
+    if mode == 'continuous':
+        return run_continuous(cfg, controller, duration, name=name)
+    raise ValueError(f'mode must be one of {MODES}, got {mode!r}')

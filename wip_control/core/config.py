@@ -1,0 +1,463 @@
+"""Typed configuration of the whole stack, read from one ROS 2 parameters YAML file.
+
+A config file (``config/paper.yaml``, ``config/default.yaml``) is a valid ``--params-file``: one
+section per node, ``<node>: {ros__parameters: {...}}``, nested maps giving dotted parameter
+names (``vehicle.M``). The same file feeds the in-process loop through :func:`load_config`,
+which builds frozen, validated dataclasses: every parameter has exactly one definition (a field of
+a core's parameter dataclass, documented in its numpydoc ``Parameters`` section), and a
+misspelled or unknown key is an error naming it.
+
+A pseudo-node section ``scenarios`` (ignored by ROS, no node has that name) holds named
+overlays: ``scenarios: {ros__parameters: {<name>: {description: ..., <node>: {...}}}}``; selecting
+a scenario deep-merges its node maps over the node sections.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+import math
+from pathlib import Path
+import re
+from typing import Any
+
+import yaml
+
+from wip_control.core.adaptive import AdaptiveParams
+from wip_control.core.baseline import BaselineParams
+from wip_control.core.commands import CommandProfile, ShapingParams
+from wip_control.core.honn import AGICTParams
+from wip_control.core.reference_model import LQRParams
+from wip_control.core.safety import SafetyParams
+from wip_sim.disturbances import DisturbanceParams
+from wip_sim.kinematics import Geometry
+from wip_sim.model import VehicleParams
+from wip_sim.simulator import InitialState, SimParams
+
+
+class ConfigError(ValueError):
+    """A configuration file or override that cannot be used; the message names the field."""
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """``plant`` node (wip_sim): the true vehicle, disturbances, initial state, timing.
+
+    Parameters
+    ----------
+    lockstep_timeout : float
+        Wall time the plant waits for the torque of a step before counting a miss, s.
+    start_timeout : float
+        Wall time the plant waits for its subscribers and the torque publisher before the first
+        step, s.
+    """
+
+    vehicle: VehicleParams = field(default_factory=VehicleParams)
+    disturbance: DisturbanceParams = field(default_factory=DisturbanceParams)
+    initial: InitialState = field(default_factory=InitialState)
+    sim: SimParams = field(default_factory=SimParams)
+    lockstep_timeout: float = 1.0
+    start_timeout: float = 30.0
+
+    def __post_init__(self) -> None:
+        for name in ('lockstep_timeout', 'start_timeout'):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0.0:
+                raise ValueError(f'{name} must be finite and > 0, got {v!r}')
+
+
+@dataclass(frozen=True)
+class TrajectoryConfig:
+    """``trajectory_generator`` node: command shaping and the AGICT tilt reference.
+
+    Parameters
+    ----------
+    cmd_timeout : float
+        Age (sim time) after which ``cmd_vel`` is stale and ramped to zero, s.
+    """
+
+    agict: AGICTParams = field(default_factory=AGICTParams)
+    shaping: ShapingParams = field(default_factory=ShapingParams)
+    geometry: Geometry = field(default_factory=Geometry)
+    cmd_timeout: float = 0.5
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.cmd_timeout, (int, float)) or not math.isfinite(self.cmd_timeout) \
+                or self.cmd_timeout <= 0.0:
+            raise ValueError(f'cmd_timeout must be finite and > 0, got {self.cmd_timeout!r}')
+
+
+@dataclass(frozen=True)
+class ReferenceConfig:
+    """``reference_model`` node: the finite-horizon LQR reference model."""
+
+    lqr: LQRParams = field(default_factory=LQRParams)
+
+
+@dataclass(frozen=True)
+class AdaptiveConfig:
+    """``adaptive_controller`` node."""
+
+    adaptive: AdaptiveParams = field(default_factory=AdaptiveParams)
+    geometry: Geometry = field(default_factory=Geometry)
+    safety: SafetyParams = field(default_factory=SafetyParams)
+
+
+@dataclass(frozen=True)
+class BaselineConfig:
+    """``baseline_controller`` node (the model-based comparison controller)."""
+
+    baseline: BaselineParams = field(default_factory=BaselineParams)
+    geometry: Geometry = field(default_factory=Geometry)
+    safety: SafetyParams = field(default_factory=SafetyParams)
+
+
+@dataclass(frozen=True)
+class CommandConfig:
+    """``command`` node: the scenario's velocity command profile.
+
+    Parameters
+    ----------
+    publish_period : float
+        Period of ``cmd_vel`` publication, s (sim time).
+    """
+
+    profile: CommandProfile = field(default_factory=CommandProfile)
+    publish_period: float = 0.02
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.publish_period, (int, float)) or \
+                not math.isfinite(self.publish_period) or self.publish_period <= 0.0:
+            raise ValueError(f'publish_period must be finite and > 0, '
+                             f'got {self.publish_period!r}')
+
+
+NODE_CONFIGS: dict[str, type] = {
+    'plant': PlantConfig,
+    'trajectory_generator': TrajectoryConfig,
+    'reference_model': ReferenceConfig,
+    'adaptive_controller': AdaptiveConfig,
+    'baseline_controller': BaselineConfig,
+    'command': CommandConfig,
+}
+SCENARIOS_KEY = 'scenarios'
+CONTROLLERS = ('adaptive', 'baseline')
+
+
+@dataclass(frozen=True)
+class StackConfig:
+    """The resolved configuration of every node, plus where it came from."""
+
+    plant: PlantConfig = field(default_factory=PlantConfig)
+    trajectory_generator: TrajectoryConfig = field(default_factory=TrajectoryConfig)
+    reference_model: ReferenceConfig = field(default_factory=ReferenceConfig)
+    adaptive_controller: AdaptiveConfig = field(default_factory=AdaptiveConfig)
+    baseline_controller: BaselineConfig = field(default_factory=BaselineConfig)
+    command: CommandConfig = field(default_factory=CommandConfig)
+    scenario: str = ''
+    source: str = ''
+
+    def node(self, name: str) -> Any:
+        return getattr(self, name)
+
+
+# ---------------------------------------------------------------------------------------------
+# Flattening dataclasses to dotted parameters and building them back, strictly.
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One ROS parameter of a node: dotted name, default, type and description."""
+
+    name: str
+    default: Any
+    kind: str  # 'float', 'int', 'bool', 'str', 'float_list'
+    description: str
+
+
+def _docs(cls: type) -> dict[str, str]:
+    """Field descriptions from the numpydoc ``Parameters`` section of ``cls``."""
+    doc = cls.__doc__ or ''
+    out: dict[str, str] = {}
+    lines = doc.splitlines()
+    current: list[str] = []
+    inside = False
+    for line in lines:
+        stripped = line.strip()
+        if stripped == 'Parameters':
+            inside = True
+            continue
+        if not inside or set(stripped) == {'-'}:
+            continue
+        m = re.match(r'^(\w+(?:\s*,\s*\w+)*)\s*:\s*(.*)$', stripped)
+        if m and not line.startswith(' ' * 8):
+            current = [n.strip() for n in m.group(1).split(',')]
+            for n in current:
+                out[n] = ''
+            continue
+        if stripped and current:
+            for n in current:
+                out[n] = (out[n] + ' ' + stripped).strip()
+    return out
+
+
+def _kind(value: Any) -> str:
+    if isinstance(value, bool):
+        return 'bool'
+    if isinstance(value, int):
+        return 'int'
+    if isinstance(value, float):
+        return 'float'
+    if isinstance(value, str):
+        return 'str'
+    if isinstance(value, (list, tuple)):
+        return 'float_list'
+    raise TypeError(f'unsupported parameter value {value!r}')
+
+
+def parameter_specs(obj: Any, prefix: str = '') -> list[ParamSpec]:
+    """Every leaf field of dataclass instance ``obj`` as a :class:`ParamSpec` (dotted names)."""
+    specs: list[ParamSpec] = []
+    docs = _docs(type(obj))
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        name = f'{prefix}{f.name}'
+        if dataclasses.is_dataclass(value):
+            specs.extend(parameter_specs(value, name + '.'))
+            continue
+        if isinstance(value, tuple):
+            value = [float(v) for v in value]
+        specs.append(ParamSpec(name, value, _kind(value),
+                               docs.get(f.name, '') or f.name.replace('_', ' ')))
+    return specs
+
+
+def flatten(obj: Any, prefix: str = '') -> dict[str, Any]:
+    """Dotted-name -> value map of dataclass ``obj`` (tuples as lists)."""
+    return {s.name: s.default for s in parameter_specs(obj, prefix)}
+
+
+def flatten_mapping(data: dict[str, Any], prefix: str = '') -> dict[str, Any]:
+    """Nested YAML maps to dotted names (``{'a': {'b': 1}} -> {'a.b': 1}``)."""
+    out: dict[str, Any] = {}
+    for key, value in data.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, dict):
+            out.update(flatten_mapping(value, name + '.'))
+        else:
+            out[name] = value
+    return out
+
+
+def nest(flat: dict[str, Any]) -> dict[str, Any]:
+    """Inverse of :func:`flatten_mapping`."""
+    out: dict[str, Any] = {}
+    for name, value in flat.items():
+        parts = name.split('.')
+        node = out
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = value
+    return out
+
+
+def _coerce(name: str, value: Any, default: Any) -> Any:
+    """Convert a YAML/ROS value to the type of ``default``; raise ConfigError naming ``name``."""
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ConfigError(f'{name}: expected a bool, got {value!r}')
+        return value
+    if isinstance(default, int):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f'{name}: expected an integer, got {value!r}')
+        return value
+    if isinstance(default, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f'{name}: expected a number, got {value!r}')
+        return float(value)
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise ConfigError(f'{name}: expected a string, got {value!r}')
+        return value
+    if isinstance(default, tuple):
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f'{name}: expected a list of numbers, got {value!r}')
+        out = []
+        for i, v in enumerate(value):
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ConfigError(f'{name}[{i}]: expected a number, got {v!r}')
+            out.append(float(v))
+        return tuple(out)
+    raise ConfigError(f'{name}: unsupported default {default!r}')
+
+
+def build(cls: type, flat: dict[str, Any], prefix: str = '', strict: bool = True,
+          base: Any = None) -> Any:
+    """Build dataclass ``cls`` from dotted values, defaults for missing ones.
+
+    Unknown keys raise :class:`ConfigError` naming them (``strict``); invalid values raise it
+    with the validation message of the dataclass, prefixed with the full parameter name.
+    ``base`` supplies the defaults (``cls()`` when None).
+    """
+    defaults = cls() if base is None else base
+    known = {f.name for f in dataclasses.fields(cls)}
+    if strict:
+        for key in flat:
+            head = key.split('.', 1)[0]
+            if head not in known:
+                raise ConfigError(f'unknown parameter {prefix + key!r} '
+                                  f'(known: {", ".join(sorted(known))})')
+    kwargs: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        default = getattr(defaults, f.name)
+        if dataclasses.is_dataclass(default):
+            sub = {k.split('.', 1)[1]: v for k, v in flat.items()
+                   if k.split('.', 1)[0] == f.name and '.' in k}
+            if f.name in flat:
+                raise ConfigError(f'{prefix}{f.name} is a group of parameters, not a value')
+            kwargs[f.name] = build(type(default), sub, f'{prefix}{f.name}.', strict, default)
+        elif f.name in flat:
+            kwargs[f.name] = _coerce(f'{prefix}{f.name}', flat[f.name], default)
+        else:
+            kwargs[f.name] = default
+    try:
+        return cls(**kwargs)
+    except ConfigError:
+        raise
+    except (ValueError, TypeError) as exc:
+        raise ConfigError(f'{prefix.rstrip(".") or cls.__name__}: {exc}') from exc
+
+
+# ---------------------------------------------------------------------------------------------
+# Files, scenarios and overrides.
+
+def _node_key(key: str) -> str | None:
+    """Node name of a params-file top-level key (``plant``, ``/wip/plant``, ``/**/plant``)."""
+    name = key.rsplit('/', 1)[-1]
+    return name if name in NODE_CONFIGS or name == SCENARIOS_KEY else None
+
+
+def read_sections(path: str | Path) -> tuple[dict[str, dict[str, Any]], dict[str, Any]]:
+    """Node sections (dotted parameters per node) and raw scenario overlays of a file."""
+    path = Path(path)
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f'config file not found: {path}') from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f'{path}: not valid YAML: {exc}') from exc
+    if not isinstance(raw, dict):
+        raise ConfigError(f'{path}: expected a map of node sections at the top level')
+    nodes: dict[str, dict[str, Any]] = {}
+    scenarios: dict[str, Any] = {}
+    for key, section in raw.items():
+        if key == '/**':
+            continue  # parameters for every node (use_sim_time); not part of the model
+        node = _node_key(str(key))
+        if node is None:
+            raise ConfigError(f'{path}: unknown node section {key!r} '
+                              f'(known: {", ".join(list(NODE_CONFIGS) + [SCENARIOS_KEY])})')
+        if not isinstance(section, dict) or 'ros__parameters' not in section:
+            raise ConfigError(f'{path}: section {key!r} must contain ros__parameters')
+        params = section['ros__parameters'] or {}
+        if node == SCENARIOS_KEY:
+            scenarios = params
+        else:
+            flat = flatten_mapping(params)
+            flat.pop('use_sim_time', None)
+            nodes[node] = flat
+    return nodes, scenarios
+
+
+def scenario_names(path: str | Path) -> list[str]:
+    """Names of the scenarios a config file defines."""
+    return sorted(read_sections(path)[1])
+
+
+def parse_override(text: str) -> tuple[str, str, Any]:
+    """``'plant.vehicle.M=16'`` -> ``('plant', 'vehicle.M', 16)`` (value parsed as YAML)."""
+    if '=' not in text:
+        raise ConfigError(f'override {text!r} must look like node.param=value')
+    key, value = text.split('=', 1)
+    if '.' not in key:
+        raise ConfigError(f'override {text!r}: the key must start with a node name '
+                          f'({", ".join(NODE_CONFIGS)})')
+    node, param = key.strip().split('.', 1)
+    if node not in NODE_CONFIGS:
+        raise ConfigError(f'override {text!r}: unknown node {node!r} '
+                          f'(known: {", ".join(NODE_CONFIGS)})')
+    try:
+        parsed = yaml.safe_load(value)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f'override {text!r}: value is not valid YAML: {exc}') from exc
+    return node, param, parsed
+
+
+def load_config(path: str | Path | None = None, scenario: str | None = None,
+                overrides: list[str] | tuple[str, ...] = (), strict: bool = True) -> StackConfig:
+    """Resolved configuration: file sections, then the scenario overlay, then overrides.
+
+    ``path=None`` gives the built-in defaults (the paper's values). ``strict=False`` ignores
+    parameters no config dataclass defines (node-level ROS parameters such as the plant's
+    ``autostart`` in a recorded run's parameters); values of known ones are still validated.
+    """
+    nodes: dict[str, dict[str, Any]] = {n: {} for n in NODE_CONFIGS}
+    scenarios: dict[str, Any] = {}
+    if path is not None:
+        file_nodes, scenarios = read_sections(path)
+        nodes.update(file_nodes)
+    if scenario:
+        if scenario not in scenarios:
+            raise ConfigError(f'unknown scenario {scenario!r} in {path} '
+                              f'(available: {", ".join(sorted(scenarios)) or "none"})')
+        overlay = scenarios[scenario] or {}
+        for key, value in overlay.items():
+            if key == 'description':
+                continue
+            if key not in NODE_CONFIGS or not isinstance(value, dict):
+                raise ConfigError(f'scenario {scenario!r}: unknown node section {key!r}')
+            nodes[key].update(flatten_mapping(value))
+    for text in overrides:
+        node, param, value = parse_override(text)
+        nodes[node][param] = value
+    built = {}
+    for node, cls in NODE_CONFIGS.items():
+        built[node] = build(cls, nodes[node], f'{node}.', strict)
+    return StackConfig(**built, scenario=scenario or '', source=str(path or ''))
+
+
+def params_document(cfg: StackConfig) -> dict[str, Any]:
+    """The resolved configuration as a ROS 2 parameters document (one section per node)."""
+    doc: dict[str, Any] = {}
+    for node in NODE_CONFIGS:
+        params = nest(flatten(cfg.node(node)))
+        params['use_sim_time'] = node != 'plant'  # the plant owns time
+        doc[node] = {'ros__parameters': params}
+    return doc
+
+
+def write_params_file(cfg: StackConfig, path: str | Path) -> Path:
+    """Write :func:`params_document` as YAML; floats keep a decimal point (ROS typing)."""
+    path = Path(path)
+    path.write_text(yaml.safe_dump(params_document(cfg), sort_keys=False))
+    return path
+
+
+def packaged_config(name: str = 'paper.yaml') -> Path:
+    """Path of a config file shipped with the package (source tree, install prefix or ament
+    index, in that order)."""
+    import sys
+    candidates = [Path(__file__).resolve().parents[2] / 'config' / name,
+                  Path(sys.prefix) / 'share' / 'wip_control' / 'config' / name]
+    for path in candidates:
+        if path.is_file():
+            return path
+    try:  # colcon workspaces: the ament index
+        from ament_index_python.packages import get_package_share_directory
+        candidates.append(Path(get_package_share_directory('wip_control')) / 'config' / name)
+    except (ImportError, LookupError, OSError, ValueError):
+        pass
+    for path in candidates[2:]:
+        if path.is_file():
+            return path
+    raise ConfigError(f'config {name!r} not found (looked in: '
+                      f'{", ".join(str(c) for c in candidates)})')

@@ -1,0 +1,452 @@
+"""High-order neural network (eqs 1-4) and the adaptive generator of implicit control
+trajectory, AGICT (eqs 65-79).
+
+HONN: ``phi(W, z) = W^T S(z)`` with ``s_i(z) = prod_{j in I_i} tanh(z_j)^{d_j(i)}`` (eqs 1-2).
+The paper fixes ``l = 65`` neurons but not the index sets ``I_i`` nor the exponents ``d_j(i)``:
+we enumerate the monomials of the ``m`` inputs in graded lexicographic order (every degree-1
+term, then every degree-2 term, ...) up to ``max_order`` and keep the first ``l``. For ``m = 6``
+and ``l = 65``: 6 linear, 21 quadratic and the first 38 of the 56 cubic terms. There is no
+constant neuron (the index sets of eq 2 are non-empty). Each input is divided by
+``input_scale`` before the ``tanh``.
+
+Lemma 1 (eq 4) states ``lambda_max(S S^T) < 1`` and ``S^T S < l``; since ``S S^T`` has rank one,
+``lambda_max(S S^T) = S^T S``, so the first bound can only hold for a normalised basis. With
+``|tanh| < 1`` every ``s_i`` is in [-1, 1] and ``S^T S <= l`` holds; ``normalize=True`` divides S
+by ``sqrt(l)`` so that ``S^T S <= 1`` as well.
+
+AGICT (Section V): the forward subsystem ``phi = [zeta2, zeta2_dot] = [s, v]`` is made to follow
+the reference model (eq 70)::
+
+    phi_1r_dot = phi_2r
+    phi_2r_dot = -k1 (phi_1r - zeta2d) - k2 (phi_2r - zeta2d_dot) + zeta2d_ddot
+
+through the tilt reference ``varphi = [zeta3d, zeta3d_dot]``, a double integrator driven by
+``v = zeta3d_ddot`` (eq 69, the dots lost in print restored) approximated by the HONN (eq 74):
+``v_hat = W_hat^T S(z)`` with ``z = [zeta2d, zeta2d_dot, phi_1, phi_2, varphi_1, varphi_2]``.
+Weight law (eq 77) with sigma modification::
+
+    W_hat_dot = Gamma_W (S(z) phi_tilde^T P_W [0, 1]^T - sigma W_hat),  phi_tilde = phi - phi_r
+
+with ``P_W`` from ``A_m^T P_W + P_W A_m = -Q_W`` (eq 79, ``A_m = [[0, 1], [-k1, -k2]]``).
+
+``law='stabilized'`` (the working configuration, README "Beyond the paper"): a linear
+stabilising term designed by LQR on the linearised cascade (forward dynamics + tilt reference +
+reference-model lag, :mod:`wip_control.core.design`), a feed-forward along the cascade's flat
+output
+and a bounded HONN that learns the residual::
+
+    zeta3d_ddot = -K_s x_s + clip(W_hat^T S, +-honn_limit)    (the generator output v of eq 69)
+    x_s = [clip(s - x_r + beta alpha_r, +-x_err_limit), v - v_r + beta alpha_r_dot,  (v: speed)
+           zeta3d - alpha_r, zeta3d_dot - alpha_r_dot, alpha - alpha_r, alpha_dot - alpha_r_dot]
+    alpha_r = k_a a_r,  alpha_r_dot = k_a j_r
+    W_hat_dot = Gamma_W (S(z) (c . x_s) - sigma W_hat)
+
+The linearised forward dynamics ``v_dot = g alpha - beta alpha_ddot`` have the flat output
+``y = s + beta alpha`` (``y_ddot = g alpha``), so a reference ``y_r = x_r`` with acceleration
+``a_r`` and jerk ``j_r`` is followed exactly by ``alpha_r = a_r / g`` and ``s_r = x_r - beta
+alpha_r`` (the snap term is neglected); ``k_a = accel_to_tilt`` (1/g) and ``beta = flat_length``
+(``(M L^2 + I_M)/(M L)``, nominal) are design values. ``c = honn_error_weights = -P_s B_s`` from
+the cascade's Riccati solution (the Lyapunov-consistent direction; eq 77's ``P_W [0, 1]^T`` only
+sees the immediate, non-minimum-phase effect of ``v`` on the forward velocity).
+
+With a finite ``ref_jerk_limit`` the forward reference is not eq 70 but a jerk-limited tracker of
+the shaped velocity ``v_d`` (one more state ``a_r``, appended after the weights)::
+
+    e = v_d - v_r,   a_t = sgn(e) min(ref_gains[0] |e|, sqrt(j_max |e|), ref_accel_limit)
+    j_r = clip(ref_gains[1] (a_t - a_r), +-j_max),   x_r_dot = v_r,  v_r_dot = a_r,  a_r_dot = j_r
+
+(the square root brakes the acceleration in time to reach ``v_d``: the curve ``sqrt(2 j |e|)``
+is exact for jerk ``j``; braking on half the bound leaves the tracker the margin to follow it
+without overshoot; ``ref_gains[1] = 4 ref_gains[0]`` is critically damped). Bounded jerk
+bounds the inherent non-minimum-phase dip of the velocity, ``beta j_max / g``. ``zeta3d_ddot``
+is then bounded to ``+-tilt_acc_limit`` and kept inside ``|zeta3d| <= tilt_limit`` by a
+critically damped wall of bandwidth ``tilt_limit_bandwidth``::
+
+    -w^2 (zeta3d + L) - 2 w zeta3d_dot <= v <= -w^2 (zeta3d - L) - 2 w zeta3d_dot
+
+which is inactive away from the limit and brings the reference to rest at it without overshoot.
+The paper law ignores every stabilized-law parameter (its tilt limit, when finite, is the simple
+stop of the original implementation).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from itertools import combinations_with_replacement
+import math
+from typing import NamedTuple
+
+import numpy as np
+from scipy.linalg import solve_continuous_lyapunov
+
+
+def monomial_exponents(m: int, l: int, max_order: int) -> np.ndarray:
+    """Exponent matrix ``E`` (l x m) of the first ``l`` monomials in graded lexicographic order.
+
+    Row ``i`` gives ``d_j(i)`` for ``j = 0..m-1``; ``I_i`` is the set of ``j`` with a non-zero
+    exponent (eq 2), never empty (eq 2 takes non-empty subsets: no constant neuron).
+    """
+    if m < 1 or l < 1 or max_order < 1:
+        raise ValueError(f'need m >= 1, l >= 1, max_order >= 1; got {m}, {l}, {max_order}')
+    rows: list[np.ndarray] = []
+    for order in range(1, max_order + 1):
+        for combo in combinations_with_replacement(range(m), order):
+            e = np.zeros(m, dtype=int)
+            for j in combo:
+                e[j] += 1
+            rows.append(e)
+            if len(rows) == l:
+                return np.array(rows)
+    raise ValueError(f'only {len(rows)} monomials of order <= {max_order} in {m} inputs; '
+                     f'cannot build l = {l} neurons (raise honn.max_order)')
+
+
+class HONNBasis:
+    """Basis ``S(z)`` of eqs 1-2 with tanh sigmoids."""
+
+    def __init__(self, m: int, l: int, max_order: int, input_scale: np.ndarray | None = None,
+                 normalize: bool = False) -> None:
+        self.exponents = monomial_exponents(m, l, max_order)
+        self.m = m
+        self.l = l
+        self.max_order = int(self.exponents.max(initial=0))
+        self.input_scale = (np.ones(m) if input_scale is None
+                            else np.asarray(input_scale, dtype=float))
+        if self.input_scale.shape != (m,) or np.any(self.input_scale <= 0):
+            raise ValueError(f'honn.input_scale must be {m} positive numbers, '
+                             f'got {input_scale!r}')
+        self.factor = 1.0 / math.sqrt(l) if normalize else 1.0
+        self._cols = np.arange(m)
+
+    def __call__(self, z: np.ndarray) -> np.ndarray:
+        """``S(z)``, shape (l,)."""
+        t = np.tanh(np.asarray(z, dtype=float) / self.input_scale)
+        powers = np.ones((self.max_order + 1, self.m))
+        for k in range(1, self.max_order + 1):
+            powers[k] = powers[k - 1] * t
+        return self.factor * np.prod(powers[self.exponents, self._cols], axis=1)
+
+
+def _finite(name: str, value: object, minimum: float | None = None,
+            strict: bool = False) -> float:
+    if not isinstance(value, (int, float)) or isinstance(value, bool) \
+            or not math.isfinite(value):
+        raise ValueError(f'{name} must be a finite number, got {value!r}')
+    if minimum is not None and (value < minimum or (strict and value == minimum)):
+        raise ValueError(f'{name} must be {">" if strict else ">="} {minimum}, got {value!r}')
+    return float(value)
+
+
+LAWS = ('paper', 'stabilized')
+STABILIZED_STATE = ('x_err', 'v_err', 'tilt_d', 'tilt_rate_d', 'tilt', 'tilt_rate')
+
+
+@dataclass(frozen=True)
+class AGICTParams:
+    """Trajectory-generator design.
+
+    Parameters
+    ----------
+    neurons : int
+        HONN size ``l`` (paper: 65).
+    max_order : int
+        Highest monomial order of the basis.
+    input_scale : 6 floats
+        Divisors of ``z`` before the tanh (1 in the paper reading).
+    normalize : bool
+        Divide ``S`` by ``sqrt(l)`` (Lemma 1's first bound).
+    k1, k2 : float
+        Forward reference-model gains of eq 70, 1/s^2 and 1/s (not given in the paper).
+    gamma_w : float
+        ``Gamma_W = gamma_w I`` (eq 77). The paper prints ``diag[0.5, 1]`` for an l-vector.
+    sigma : float
+        Sigma modification (paper: 0.05).
+    Q_W : 2 floats
+        Diagonal of ``Q_W`` in eq 79 (not given).
+    w0_magnitude : float
+        Initial weights are ``+-w0_magnitude`` with random signs (paper: "magnitude of 0.05").
+    seed : int
+        Seed of the initial-weight signs.
+    law : str
+        ``'paper'`` (eq 74) or ``'stabilized'``.
+    K_s : 6 floats
+        Stabilising gain on ``x_s`` (order of :data:`STABILIZED_STATE`; stabilized law), with
+        units rad/s^2 per m, per m/s, per rad, per rad/s, per rad, per rad/s.
+    honn_limit : float
+        Bound on the HONN term in the stabilized law, rad/s^2.
+    tilt_limit : float
+        Bound on the generated tilt reference, rad (inf: off).
+    tilt_acc_limit : float
+        Bound on ``zeta3d_ddot``, rad/s^2 (inf: off).
+    honn_error_weights : 6 floats
+        ``c`` of the stabilized weight law ``W_hat_dot = Gamma_W (S (c . x_s) - sigma W_hat)``
+        (``-P_s B_s`` of the design; zeros: the weights only decay).
+    x_err_limit : float
+        Bound on the position error ``s - x_r`` that the stabilized law feeds back, m (inf: off);
+        limits the catch-up after a saturation (anti-windup).
+    accel_to_tilt : float
+        Tilt that holds a unit reference acceleration, rad per m/s^2 (1/g; 0: no feed-forward).
+    tilt_limit_bandwidth : float
+        Bandwidth ``w`` of the stabilized law's tilt-limit wall, rad/s.
+    flat_length : float
+        ``beta`` of the flat-output feed-forward, m (``(M L^2 + I_M)/(M L)``; 0: tilt only).
+    ref_jerk_limit : float
+        Jerk bound of the stabilized law's forward reference, m/s^3 (inf: eq 70).
+    ref_accel_limit : float
+        Acceleration bound of the jerk-limited forward reference, m/s^2.
+    ref_gains : 2 floats
+        Velocity (1/s) and acceleration (1/s) gains of the jerk-limited forward reference.
+    """
+
+    neurons: int = 65
+    max_order: int = 3
+    input_scale: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
+    normalize: bool = False
+    k1: float = 1.0
+    k2: float = 2.0
+    gamma_w: float = 0.5
+    sigma: float = 0.05
+    Q_W: tuple[float, float] = (1.0, 1.0)
+    w0_magnitude: float = 0.05
+    seed: int = 0
+    law: str = 'paper'
+    K_s: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    honn_limit: float = math.inf
+    tilt_limit: float = math.inf
+    tilt_acc_limit: float = math.inf
+    honn_error_weights: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    x_err_limit: float = math.inf
+    accel_to_tilt: float = 0.0
+    tilt_limit_bandwidth: float = 5.0
+    flat_length: float = 0.0
+    ref_jerk_limit: float = math.inf
+    ref_accel_limit: float = 0.5
+    ref_gains: tuple[float, float] = (2.0, 8.0)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.neurons, int) or isinstance(self.neurons, bool) \
+                or self.neurons < 1:
+            raise ValueError(f'agict.neurons must be an integer >= 1, got {self.neurons!r}')
+        if not isinstance(self.max_order, int) or self.max_order < 1:
+            raise ValueError(f'agict.max_order must be an integer >= 1, got {self.max_order!r}')
+        if not isinstance(self.input_scale, (list, tuple)) or len(self.input_scale) != 6:
+            raise ValueError(f'agict.input_scale must be a list of 6 numbers, '
+                             f'got {self.input_scale!r}')
+        object.__setattr__(self, 'input_scale', tuple(
+            _finite(f'agict.input_scale[{i}]', v, 0.0, strict=True)
+            for i, v in enumerate(self.input_scale)))
+        for name in ('k1', 'k2', 'gamma_w'):
+            _finite(f'agict.{name}', getattr(self, name), 0.0, strict=True)
+        for name in ('sigma', 'w0_magnitude'):
+            _finite(f'agict.{name}', getattr(self, name), 0.0)
+        if not isinstance(self.Q_W, (list, tuple)) or len(self.Q_W) != 2:
+            raise ValueError(f'agict.Q_W must be a list of 2 numbers, got {self.Q_W!r}')
+        object.__setattr__(self, 'Q_W', tuple(
+            _finite(f'agict.Q_W[{i}]', v, 0.0, strict=True) for i, v in enumerate(self.Q_W)))
+        if self.law not in LAWS:
+            raise ValueError(f'agict.law must be one of {LAWS}, got {self.law!r}')
+        if not isinstance(self.K_s, (list, tuple)) or len(self.K_s) != len(STABILIZED_STATE):
+            raise ValueError(f'agict.K_s must be a list of {len(STABILIZED_STATE)} numbers '
+                             f'({", ".join(STABILIZED_STATE)}), got {self.K_s!r}')
+        object.__setattr__(self, 'K_s', tuple(
+            _finite(f'agict.K_s[{i}]', v) for i, v in enumerate(self.K_s)))
+        for name in ('honn_limit', 'tilt_limit', 'tilt_acc_limit', 'x_err_limit'):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or math.isnan(v) or v <= 0.0:
+                raise ValueError(f'agict.{name} must be > 0 (inf: off), got {v!r}')
+        if not isinstance(self.honn_error_weights, (list, tuple)) or \
+                len(self.honn_error_weights) != len(STABILIZED_STATE):
+            raise ValueError(f'agict.honn_error_weights must be a list of '
+                             f'{len(STABILIZED_STATE)} numbers, got {self.honn_error_weights!r}')
+        object.__setattr__(self, 'honn_error_weights', tuple(
+            _finite(f'agict.honn_error_weights[{i}]', v)
+            for i, v in enumerate(self.honn_error_weights)))
+        _finite('agict.accel_to_tilt', self.accel_to_tilt, 0.0)
+        _finite('agict.tilt_limit_bandwidth', self.tilt_limit_bandwidth, 0.0, strict=True)
+        _finite('agict.flat_length', self.flat_length, 0.0)
+        if not isinstance(self.ref_jerk_limit, (int, float)) or math.isnan(self.ref_jerk_limit) \
+                or self.ref_jerk_limit <= 0.0:
+            raise ValueError(f'agict.ref_jerk_limit must be > 0 (inf: off), '
+                             f'got {self.ref_jerk_limit!r}')
+        _finite('agict.ref_accel_limit', self.ref_accel_limit, 0.0, strict=True)
+        if not isinstance(self.ref_gains, (list, tuple)) or len(self.ref_gains) != 2:
+            raise ValueError('agict.ref_gains must be a list of 2 numbers, '
+                             f'got {self.ref_gains!r}')
+        object.__setattr__(self, 'ref_gains', tuple(
+            _finite(f'agict.ref_gains[{i}]', v, 0.0, strict=True)
+            for i, v in enumerate(self.ref_gains)))
+
+    @property
+    def jerk_limited(self) -> bool:
+        """The stabilized law with the jerk-limited forward reference (one more state)."""
+        return self.law == 'stabilized' and math.isfinite(self.ref_jerk_limit)
+
+
+def lyapunov_P_W(k1: float, k2: float, Q_W: tuple[float, float]) -> np.ndarray:
+    """``P_W`` solving ``A_m^T P_W + P_W A_m = -Q_W`` (eq 79)."""
+    Am = np.array([[0.0, 1.0], [-k1, -k2]])
+    return solve_continuous_lyapunov(Am.T, -np.diag(Q_W))
+
+
+class DesiredForward(NamedTuple):
+    """Desired forward motion at one instant (from the shaped command)."""
+
+    x_d: float   # zeta2d, m
+    v_d: float   # zeta2d_dot, m/s
+    a_d: float   # zeta2d_ddot, m/s^2
+
+
+class AGICTOutput(NamedTuple):
+    """Generated tilt reference and generator internals at one instant."""
+
+    tilt_d: float         # zeta3d, rad
+    tilt_rate_d: float    # zeta3d_dot, rad/s
+    tilt_acc_d: float     # zeta3d_ddot = v, rad/s^2
+    x_r: float            # phi_1r, m
+    v_r: float            # phi_2r, m/s
+    tilt_acc_honn: float  # HONN part of v
+    tilt_acc_linear: float  # stabilising linear part of v
+    w_norm: float         # |W_hat|
+    state_dot: np.ndarray
+
+
+# Generator state: [varphi_1, varphi_2, phi_1r, phi_2r, W_hat (l)] (+ [a_r] when jerk limited).
+def initial_state(p: AGICTParams, s0: float, v0: float, tilt0: float = 0.0,
+                  tilt_rate0: float = 0.0) -> np.ndarray:
+    """Initial generator state: tilt reference at ``tilt0``, forward reference model at the
+    plant's initial ``(s0, v0)`` (so ``phi_tilde(0) = 0``), weights ``+-w0_magnitude``, and a zero
+    reference acceleration for the jerk-limited reference."""
+    rng = np.random.default_rng(p.seed)
+    w0 = p.w0_magnitude * rng.choice((-1.0, 1.0), size=p.neurons)
+    extra = [0.0] if p.jerk_limited else []
+    return np.concatenate([[tilt0, tilt_rate0, s0, v0], w0, extra])
+
+
+class AGICT:
+    """Evaluate the generator (pure :meth:`law`) and run it sampled (:meth:`step`)."""
+
+    def __init__(self, params: AGICTParams) -> None:
+        self.params = params
+        self.basis = HONNBasis(6, params.neurons, params.max_order,
+                               np.asarray(params.input_scale), params.normalize)
+        self.P_W = lyapunov_P_W(params.k1, params.k2, params.Q_W)
+        self._pw2 = self.P_W[:, 1].copy()  # P_W [0, 1]^T
+        self._Ks = np.asarray(params.K_s, dtype=float)
+        self._c = np.asarray(params.honn_error_weights, dtype=float)
+        self.state: np.ndarray | None = None
+        self._t_prev: float | None = None
+        self._dot_prev: np.ndarray | None = None
+
+    def reset(self, s0: float, v0: float, tilt0: float = 0.0, tilt_rate0: float = 0.0) -> None:
+        """Start from the plant's initial forward state (see :func:`initial_state`)."""
+        self.state = initial_state(self.params, s0, v0, tilt0, tilt_rate0)
+        self._t_prev = None
+        self._dot_prev = None
+
+    def law(self, state: np.ndarray, desired: DesiredForward, s: float, v: float,
+            tilt: float, tilt_rate: float) -> AGICTOutput:
+        """Generator output and state derivative (pure).
+
+        Parameters
+        ----------
+        state : ndarray
+            ``[varphi_1, varphi_2, phi_1r, phi_2r, W_hat...]``.
+        desired : DesiredForward
+        s, v : float
+            Measured forward displacement (m) and velocity (m/s).
+        tilt, tilt_rate : float
+            Measured tilt (rad) and rate (rad/s), used only by the stabilized law.
+        """
+        p = self.params
+        if p.law == 'stabilized':
+            return self._stabilized(state, desired, s, v, tilt, tilt_rate)
+        tilt_d, tilt_rate_d, x_r, v_r = state[0], state[1], state[2], state[3]
+        W = state[4:]
+        zin = np.array([desired.x_d, desired.v_d, s, v, tilt_d, tilt_rate_d])
+        S = self.basis(zin)
+        honn = float(W @ S)
+        x_r_ddot = -p.k1 * (x_r - desired.x_d) - p.k2 * (v_r - desired.v_d) + desired.a_d
+        linear = 0.0
+        acc = linear + honn
+        acc = min(max(acc, -p.tilt_acc_limit), p.tilt_acc_limit)
+        if math.isfinite(p.tilt_limit):
+            # Keep the reference inside the tilt limit: no acceleration further outwards.
+            if (tilt_d >= p.tilt_limit and (tilt_rate_d > 0.0 or acc > 0.0)) or \
+                    (tilt_d <= -p.tilt_limit and (tilt_rate_d < 0.0 or acc < 0.0)):
+                acc = -tilt_rate_d * 50.0
+        e1 = s - x_r
+        e2 = v - v_r
+        gain = e1 * self._pw2[0] + e2 * self._pw2[1]  # phi_tilde^T P_W [0, 1]^T
+        W_dot = p.gamma_w * (S * gain - p.sigma * W)
+        state_dot = np.concatenate([[tilt_rate_d, acc, v_r, x_r_ddot], W_dot])
+        return AGICTOutput(tilt_d, tilt_rate_d, acc, x_r, v_r, honn, linear,
+                           float(np.linalg.norm(W)), state_dot)
+
+    def forward_reference(self, state: np.ndarray,
+                          desired: DesiredForward) -> tuple[float, float]:
+        """``(a_r, j_r)``: acceleration (m/s^2) and jerk (m/s^3) of the forward reference
+        (eq 70, whose jerk is taken as 0, or the jerk-limited tracker)."""
+        p = self.params
+        x_r, v_r = state[2], state[3]
+        if not p.jerk_limited:
+            return (-p.k1 * (x_r - desired.x_d) - p.k2 * (v_r - desired.v_d) + desired.a_d,
+                    0.0)
+        a_r = float(state[-1])
+        e = desired.v_d - v_r
+        j_max = p.ref_jerk_limit
+        mag = min(p.ref_gains[0] * abs(e), math.sqrt(j_max * abs(e)), p.ref_accel_limit)
+        a_t = mag if e > 0.0 else -mag
+        j_r = min(max(p.ref_gains[1] * (a_t - a_r), -j_max), j_max)
+        return a_r, j_r
+
+    def stabilized_state(self, state: np.ndarray, a_r: float, j_r: float, s: float, v: float,
+                         tilt: float, tilt_rate: float) -> np.ndarray:
+        """``x_s`` of the stabilized law (module docstring; order :data:`STABILIZED_STATE`)."""
+        p = self.params
+        alpha_r = p.accel_to_tilt * a_r
+        alpha_r_dot = p.accel_to_tilt * j_r
+        beta = p.flat_length
+        e_s = min(max(s - state[2] + beta * alpha_r, -p.x_err_limit), p.x_err_limit)
+        return np.array([e_s, v - state[3] + beta * alpha_r_dot, state[0] - alpha_r,
+                         state[1] - alpha_r_dot, tilt - alpha_r, tilt_rate - alpha_r_dot])
+
+    def _stabilized(self, state: np.ndarray, desired: DesiredForward, s: float, v: float,
+                    tilt: float, tilt_rate: float) -> AGICTOutput:
+        """The stabilized law (module docstring): linear term + bounded HONN, limits."""
+        p = self.params
+        tilt_d, tilt_rate_d, x_r, v_r = state[0], state[1], state[2], state[3]
+        W = state[4:4 + p.neurons]
+        S = self.basis(np.array([desired.x_d, desired.v_d, s, v, tilt_d, tilt_rate_d]))
+        honn = min(max(float(W @ S), -p.honn_limit), p.honn_limit)
+        a_r, j_r = self.forward_reference(state, desired)
+        xs = self.stabilized_state(state, a_r, j_r, s, v, tilt, tilt_rate)
+        linear = -float(self._Ks @ xs)
+        acc = linear + honn
+        acc = min(max(acc, -p.tilt_acc_limit), p.tilt_acc_limit)
+        if math.isfinite(p.tilt_limit):
+            w = p.tilt_limit_bandwidth
+            damping = 2.0 * w * tilt_rate_d
+            upper = -w * w * (tilt_d - p.tilt_limit) - damping
+            lower = -w * w * (tilt_d + p.tilt_limit) - damping
+            acc = min(max(acc, lower), upper)
+        W_dot = p.gamma_w * (S * float(self._c @ xs) - p.sigma * W)
+        extra = [j_r] if p.jerk_limited else []
+        state_dot = np.concatenate([[tilt_rate_d, acc, v_r, a_r], W_dot, extra])
+        return AGICTOutput(tilt_d, tilt_rate_d, acc, x_r, v_r, honn, linear,
+                           float(np.linalg.norm(W)), state_dot)
+
+    def step(self, t: float, desired: DesiredForward, s: float, v: float, tilt: float,
+             tilt_rate: float) -> AGICTOutput:
+        """Advance (explicit Euler over the last period) to ``t`` and evaluate the law."""
+        if self.state is None:
+            self.reset(s, v)
+        assert self.state is not None
+        if self._t_prev is not None and self._dot_prev is not None:
+            dt = t - self._t_prev
+            if dt < 0.0:
+                raise ValueError(f'time went backwards: {t} < {self._t_prev}')
+            self.state = self.state + dt * self._dot_prev
+        out = self.law(self.state, desired, s, v, tilt, tilt_rate)
+        self._t_prev = t
+        self._dot_prev = out.state_dot
+        return out

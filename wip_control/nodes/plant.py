@@ -1,0 +1,311 @@
+"""``plant``: the simulated vehicle as a ROS node, owner of ``/clock``.
+
+Publishes per control period ``Tc``: ``/clock``, then ``joint_states`` (stamped with the
+plant's integer-nanosecond time), then ``odom``; applies ``wheel_torque_cmd`` (zero-order hold
+over the next period). The run covers the states k = 0..N (N = duration / Tc); after state N (or
+a fall) and its torque the node ends with exit status 0.
+
+Pacing (``sim.pacing``; the other nodes do not know which):
+
+* ``lockstep``: state k is published, the plant steps only when the torque stamped t_k arrives.
+  A torque that does not arrive within ``lockstep_timeout`` (wall) is a *miss*: counted,
+  reported, and the state is republished (the downstream nodes answer a repeated stamp with
+  their cached output, so a lost message or a restarted node costs time but never changes the
+  arithmetic). The plant never steps without the torque of the step, so the run stays equal to
+  the in-process sampled loop.
+* ``realtime``: a wall schedule at ``Tc`` applies the newest torque and steps. Lateness of each
+  tick (period jitter), overruns (a tick later than one period: the schedule re-anchors, periods
+  are skipped, sim time falls behind wall time) and the command age (plant time minus the stamp
+  of the torque applied) are measured and reported.
+
+Start: with ``autostart`` (default, for ``ros2 run``) the plant starts once ``joint_states`` has
+a subscriber, ``wheel_torque_cmd`` a publisher and every node named in ``wait_for_nodes``
+reports ``ready`` on ``/diagnostics``; it gives up after ``start_timeout`` (exit 1). Bringup
+sets ``autostart:=false`` and calls ``~/start`` (std_srvs/Trigger) once every node is ready.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Odometry
+import numpy as np
+from rclpy.duration import Duration
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from wip_control.core.config import PlantConfig
+from wip_control.ros import codecs, diagnostics, errors, qos, spin
+from wip_control.ros.node import StackNode
+from wip_control.ros.params import extra_spec
+from wip_control.wire.layouts import (
+    CLOCK,
+    DIAGNOSTICS,
+    JOINT_STATES,
+    ODOM,
+    WHEEL_TORQUE_CMD,
+    WHEEL_TORQUE_LAYOUT,
+)
+from wip_sim.simulator import ns_to_s, Simulator
+
+EXTRA = (
+    extra_spec('autostart', True, 'start by itself once the graph is connected (bringup: '
+               'false, it calls ~/start)'),
+    extra_spec('wait_for_nodes', [], 'with autostart: node names (relative to the namespace) '
+               'that must report ready on /diagnostics first; empty: none'),
+    extra_spec('clock_every_steps', 1, 'publish /clock every n-th step (1: every control '
+               'period, as DESIGN.md says; larger values save one message per sim-time node '
+               'and step at the cost of a coarser ROS time)'),
+)
+WATCHDOG_PERIOD = 0.02  # s wall: how often lockstep misses and the start are checked
+JITTER_WINDOW = 20000  # realtime ticks kept for the jitter percentiles
+
+
+class PlantNode(StackNode):
+    """The simulator node (see the module docstring)."""
+
+    hardware_id = 'wip_sim'
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('plant', PlantConfig, writable=('lockstep_timeout',), extra=EXTRA,
+                         sim_time=False, **kwargs)
+        cfg: PlantConfig = self.cfg
+        if self.get_parameter('use_sim_time').value:
+            self.get_logger().warning('use_sim_time is true on the plant, which owns /clock; '
+                                      'its own clock is not used for the simulation')
+        self.sim = Simulator(cfg.vehicle, cfg.disturbance, cfg.initial, cfg.sim)
+        self.steps = cfg.sim.steps
+        self.lockstep = cfg.sim.pacing == 'lockstep'
+        self.autostart = bool(self.params.value('autostart'))
+        self.wait_for = [n for n in self.params.value('wait_for_nodes') if n]
+        self.clock_every = int(self.params.value('clock_every_steps'))
+        if self.clock_every < 1:
+            raise errors.StartupError(f'/wip/plant: clock_every_steps must be >= 1, got '
+                                      f'{self.clock_every}')
+        self._clock_codec = codecs.ClockCodec()
+        self._joints = codecs.JointStateCodec()
+        self._odom = codecs.OdometryCodec()
+        self._torque = codecs.ArrayCodec(WHEEL_TORQUE_LAYOUT)
+        self.clock_pub = self.create_publisher(Clock, CLOCK, qos.CLOCK_QOS)
+        self.joint_pub = self.create_publisher(JointState, JOINT_STATES, qos.STATE_PUB_QOS)
+        self.odom_pub = self.create_publisher(Odometry, ODOM, qos.STATE_PUB_QOS)
+        self.torque_sub = self.create_subscription(Float64MultiArray, WHEEL_TORQUE_CMD,
+                                                   self._on_torque, qos.STATE_QOS, raw=True)
+        self.create_service(Trigger, '~/start', self._on_start)
+        self._ready_nodes: dict[str, bool] = {}
+        if self.autostart and self.wait_for:
+            self.create_subscription(DiagnosticArray, DIAGNOSTICS, self._on_diagnostics,
+                                     qos.DIAGNOSTICS_QOS)
+        self.started = False
+        self.fell = False
+        self.pending_ns: int | None = None  # lockstep: stamp of the state awaiting its torque
+        self.state_bytes: tuple[bytes, bytes, bytes] | None = None
+        self.published_at = 0.0
+        self.latest_torque: tuple[float, float, int | None] = (0.0, 0.0, None)
+        self.ignored = 0
+        self.t_started = 0.0
+        self.t_finished = 0.0
+        self._late: list[float] = []
+        self._age_ns: list[int] = []
+        self._start_deadline = time.monotonic() + cfg.start_timeout
+        self.every(WATCHDOG_PERIOD, self._watchdog)
+        self.tick = self.every(cfg.sim.control_period, self._on_tick)
+        self.tick.enabled = False
+        self.get_logger().info(
+            f'plant: {cfg.sim.pacing} pacing, Tc = {cfg.sim.control_period} s, '
+            f'{self.steps} steps ({cfg.sim.duration} s), autostart={self.autostart}; '
+            f'configuration:\n{self.params.describe()}')
+
+    # -- start --
+    def ready(self) -> bool:
+        return self.joint_pub.get_subscription_count() > 0 and \
+            self.torque_sub.get_publisher_count() > 0
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            values = diagnostics.status_values(status)
+            self._ready_nodes[status.name] = values.get('ready') == 'true'
+
+    def _missing_for_start(self) -> list[str]:
+        missing = []
+        if self.joint_pub.get_subscription_count() == 0:
+            missing.append(f'a subscriber of {self.joint_pub.topic_name}')
+        if self.torque_sub.get_publisher_count() == 0:
+            missing.append(f'a publisher of {self.torque_sub.topic_name}')
+        ns = self.get_namespace().rstrip('/')
+        for name in self.wait_for:
+            fqn = name if name.startswith('/') else f'{ns}/{name}'
+            if not self._ready_nodes.get(fqn, False):
+                missing.append(f'{fqn} ready')
+        return missing
+
+    def _on_start(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        if self.started:
+            response.success = False
+            response.message = 'already started'
+            return response
+        self._start()
+        response.success = True
+        response.message = f'started: {self.steps} steps, {self.cfg.sim.pacing} pacing'
+        return response
+
+    def _start(self) -> None:
+        self.started = True
+        self.t_started = time.monotonic()
+        self.get_logger().info('start')
+        self._publish_state()
+        if not self.lockstep:
+            self.tick.reset()
+            self.tick.enabled = True
+        self.diagnostics_changed()
+
+    def _watchdog(self, late: float) -> None:
+        if self.finished:
+            return
+        now = time.monotonic()
+        if not self.started:
+            if not self.autostart:
+                return
+            missing = self._missing_for_start()
+            if not missing:
+                self._start()
+            elif now > self._start_deadline:
+                self.get_logger().error(f'not started after start_timeout = '
+                                        f'{self.cfg.start_timeout} s: waiting for '
+                                        f'{", ".join(missing)}')
+                self.exit_code = 1
+                self.finished = True
+            return
+        if self.lockstep and self.pending_ns is not None and \
+                now - self.published_at > self.cfg.lockstep_timeout:
+            self.counters['lockstep_misses'] += 1
+            self.warn_throttled('miss', f'lockstep miss: no {WHEEL_TORQUE_CMD} stamped '
+                                f'{ns_to_s(self.pending_ns):.6f} s within '
+                                f'{self.cfg.lockstep_timeout} s; republishing the state '
+                                f'(misses: {self.counters["lockstep_misses"]})')
+            self._republish_state()
+            self.diagnostics_changed()
+
+    # -- stepping --
+    def _publish_state(self) -> None:
+        sim = self.sim
+        t_ns = sim.t_ns
+        x = sim.state
+        data = (self._clock_codec.encode(t_ns), self._joints.encode(t_ns, sim.measurement()),
+                self._odom.encode(t_ns, x[6], x[7], x[0], x[4], x[3]))
+        self.state_bytes = data
+        if sim.step_index % self.clock_every == 0:
+            self.clock_pub.publish(data[0])
+        self.joint_pub.publish(data[1])
+        self.odom_pub.publish(data[2])
+        self.pending_ns = t_ns
+        self.published_at = time.monotonic()
+        if sim.fallen and not self.fell:
+            self.fell = True
+            self.get_logger().warning(f'the vehicle fell at t = {sim.t:.4f} s (|tilt| = '
+                                      f'{abs(x[2]):.3f} > {self.cfg.sim.fall_tilt} rad)')
+
+    def _republish_state(self) -> None:
+        if self.state_bytes is not None:
+            self.clock_pub.publish(self.state_bytes[0])
+            self.joint_pub.publish(self.state_bytes[1])
+            self.odom_pub.publish(self.state_bytes[2])
+            self.published_at = time.monotonic()
+
+    def _advance(self, tau_l: float, tau_r: float) -> None:
+        """The torque of the current state is known: step, or end after state N / a fall."""
+        if self.sim.step_index >= self.steps or self.fell:
+            self._finish()
+            return
+        self.sim.step(tau_l, tau_r)
+        self._publish_state()
+
+    def _on_torque(self, buf: bytes) -> None:
+        try:
+            values = self._torque.decode(buf)
+        except errors.InputError as exc:
+            self.reject(WHEEL_TORQUE_CMD, str(exc))
+            return
+        t_ns = codecs.stamp_ns_of(values)
+        if not self.lockstep:
+            self.latest_torque = (values[1], values[2], t_ns)
+            return
+        if not self.started or self.finished or t_ns != self.pending_ns:
+            self.ignored += 1  # a repeated answer to a republished state, or a stray one
+            return
+        self.pending_ns = None
+        self._advance(values[1], values[2])
+
+    def _on_tick(self, late: float) -> None:
+        if self.finished:
+            return
+        self._late.append(late)
+        if late > self.cfg.sim.control_period:
+            self.counters['overruns'] += 1
+        tau_l, tau_r, stamp = self.latest_torque
+        if stamp is not None:
+            self._age_ns.append(self.sim.t_ns - stamp)
+        if len(self._late) > JITTER_WINDOW:
+            del self._late[:JITTER_WINDOW // 2]
+            del self._age_ns[:JITTER_WINDOW // 2]
+        self._advance(tau_l, tau_r)
+
+    def _finish(self) -> None:
+        self.finished = True
+        self.t_finished = time.monotonic()
+        self.tick.enabled = False
+        stats = self.run_stats()
+        self.get_logger().info('finished: ' + ', '.join(f'{k} = {v}' for k, v in stats.items()))
+        self.publish_diagnostics()
+        for pub in (self.clock_pub, self.joint_pub, self.odom_pub, self.diag_pub):
+            pub.wait_for_all_acked(Duration(seconds=1.0))
+
+    def run_stats(self) -> dict[str, Any]:
+        """Steps, wall time, rate, real-time factor and (realtime) jitter and command age."""
+        end = self.t_finished if self.finished else time.monotonic()
+        wall = max(end - self.t_started, 1e-9) if self.started else 0.0
+        steps = self.sim.step_index
+        out: dict[str, Any] = {
+            'step': steps, 'steps_total': self.steps, 'finished': self.finished,
+            'fell': self.fell, 'pacing': self.cfg.sim.pacing, 'wall_s': round(wall, 4),
+            'steps_per_s': round(steps / wall, 1) if wall else 0.0,
+            'rtf': round(self.sim.t / wall, 4) if wall else 0.0,
+        }
+        if not self.lockstep and self._late:
+            late = np.asarray(self._late) * 1e6
+            out.update(jitter_p50_us=round(float(np.percentile(late, 50)), 1),
+                       jitter_p99_us=round(float(np.percentile(late, 99)), 1),
+                       jitter_max_us=round(float(late.max()), 1))
+        if self._age_ns:
+            age = np.asarray(self._age_ns) * 1e-6
+            out.update(cmd_age_p50_ms=round(float(np.percentile(age, 50)), 3),
+                       cmd_age_max_ms=round(float(age.max()), 3))
+        return out
+
+    def status(self) -> tuple[int, str, dict[str, Any]]:
+        stats = self.run_stats()
+        stats['ignored_torques'] = self.ignored
+        if self.exit_code:
+            return diagnostics.ERROR, 'did not start', stats
+        if self.fell:
+            return diagnostics.WARN, f'fell at t = {self.sim.t:.4f} s', stats
+        if self.finished:
+            return diagnostics.OK, 'finished', stats
+        if not self.started:
+            return diagnostics.OK, 'waiting for start', stats
+        if self.counters['lockstep_misses'] or self.counters['overruns']:
+            return diagnostics.WARN, 'running (misses/overruns)', stats
+        return diagnostics.OK, 'running', stats
+
+
+def main(args: list[str] | None = None) -> int:
+    return spin.node_main(PlantNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

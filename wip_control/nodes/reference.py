@@ -1,0 +1,72 @@
+"""``reference_model``: the finite-horizon LQR reference model (eqs 23-37).
+
+Subscribes ``tilt_reference``; for each sample publishes one ``reference_model``
+(:data:`~wip_control.wire.layouts.REFERENCE_MODEL_LAYOUT`) with the same stamp. The arithmetic is
+:class:`wip_control.core.stack.ReferenceGenerator` and
+:func:`wip_control.core.stack.reference_to_array`.
+Every parameter is read-only: the Riccati tables are computed once at start.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any
+
+from std_msgs.msg import Float64MultiArray
+
+from wip_control.core.config import ReferenceConfig
+from wip_control.core.stack import reference_to_array, ReferenceGenerator, TrajectorySample
+from wip_control.ros import codecs, errors, qos, spin
+from wip_control.ros.node import StackNode
+from wip_control.wire.layouts import (
+    REFERENCE_MODEL,
+    REFERENCE_MODEL_LAYOUT,
+    TILT_REFERENCE,
+    TILT_REFERENCE_LAYOUT,
+)
+
+
+class ReferenceNode(StackNode):
+    """The reference-model node (see the module docstring)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('reference_model', ReferenceConfig, **kwargs)
+        self.core = ReferenceGenerator(self.cfg)
+        self._in = codecs.ArrayCodec(TILT_REFERENCE_LAYOUT)
+        self._out = codecs.ArrayCodec(REFERENCE_MODEL_LAYOUT)
+        self.pub = self.create_publisher(Float64MultiArray, REFERENCE_MODEL, qos.STATE_PUB_QOS)
+        self.sub = self.create_subscription(Float64MultiArray, TILT_REFERENCE, self._on_traj,
+                                            qos.STATE_QOS, raw=True)
+        self.last: tuple[int, bytes] | None = None
+        self.get_logger().info(f'configuration:\n{self.params.describe()}')
+
+    def ready(self) -> bool:
+        return self.sub.get_publisher_count() > 0 and self.pub.get_subscription_count() > 0
+
+    def _on_traj(self, buf: bytes) -> None:
+        try:
+            values = self._in.decode(buf)
+        except errors.InputError as exc:
+            self.reject(TILT_REFERENCE, str(exc))
+            return
+        t_ns = codecs.stamp_ns_of(values)
+        if self.last is not None:
+            if t_ns == self.last[0]:
+                self.pub.publish(self.last[1])
+                return
+            if t_ns < self.last[0]:
+                self.get_logger().warning('tilt_reference time went back (a new run?): '
+                                          'restarting the reference model')
+                self.core = ReferenceGenerator(self.cfg)
+        sample = TrajectorySample(*values)
+        data = self._out.encode(reference_to_array(sample.stamp, self.core.step(sample)))
+        self.pub.publish(data)
+        self.last = (t_ns, data)
+
+
+def main(args: list[str] | None = None) -> int:
+    return spin.node_main(ReferenceNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

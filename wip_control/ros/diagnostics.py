@@ -1,0 +1,44 @@
+"""``/diagnostics``: levels, the counters every node reports, message building and reading."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from builtin_interfaces.msg import Time as TimeMsg
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+OK = 0
+WARN = 1
+ERROR = 2
+LEVEL_NAMES = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR', 3: 'STALE'}
+#: Counters every node reports (the ``values`` of its DiagnosticStatus).
+COUNTERS = ('messages_rejected', 'stale_inputs', 'lockstep_misses', 'overruns')
+
+
+def diagnostic_array(stamp: TimeMsg, name: str, hardware_id: str, level: int, message: str,
+                     values: dict[str, Any]) -> DiagnosticArray:
+    status = DiagnosticStatus(level=bytes([level]), name=name, message=message,
+                              hardware_id=hardware_id,
+                              values=[KeyValue(key=k, value=_kv(v)) for k, v in values.items()])
+    arr = DiagnosticArray()
+    arr.header.stamp = stamp
+    arr.status = [status]
+    return arr
+
+
+def _kv(value: Any) -> str:
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, float):
+        return f'{value:.6g}'
+    return str(value)
+
+
+def status_values(status: DiagnosticStatus) -> dict[str, str]:
+    """``{key: value}`` of a DiagnosticStatus."""
+    return {kv.key: kv.value for kv in status.values}
+
+
+def status_level(status: DiagnosticStatus) -> int:
+    lvl = status.level
+    return lvl[0] if isinstance(lvl, (bytes, bytearray)) else int(lvl)

@@ -1,0 +1,143 @@
+"""The base of every wip_control node: parameters, diagnostics, throttled logs, periodic tasks."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+import math
+import time
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from wip_control.ros.diagnostics import COUNTERS, diagnostic_array, OK
+from wip_control.ros.params import NodeParameters
+from wip_control.ros.qos import DIAGNOSTICS_QOS
+from wip_control.ros.scheduler import Periodic
+from wip_control.wire.layouts import DEFAULT_NAMESPACE
+from wip_sim.simulator import ns_to_s
+
+UNWATCHED_TOPICS = ('/diagnostics', '/rosout', '/parameter_events')
+
+
+class StackNode(Node):
+    """Base of every wip_control node.
+
+    Parameters
+    ----------
+    name : str
+        Default node name (remappable with ``__node:=``).
+    config_cls : type
+        The node's config dataclass (:mod:`wip_control.core.config`); its fields become parameters.
+    writable : tuple of str
+        Dotted names or prefixes (ending in ``.``) of parameters that may change at run time;
+        every other parameter is read-only.
+    extra : sequence of ParamSpec
+        Node parameters that are not part of the config dataclass (e.g. ``autostart``).
+    sim_time : bool
+        Default of ``use_sim_time`` (True for every node but the plant).
+    """
+
+    hardware_id = 'wip_control'
+
+    def __init__(self, name: str, config_cls: type, *, writable: tuple[str, ...] = (),
+                 extra: Sequence[Any] = (), sim_time: bool = True, **kwargs: Any) -> None:
+        kwargs.setdefault('namespace', DEFAULT_NAMESPACE)
+        super().__init__(name, **kwargs)
+        self.finished = False
+        self.exit_code = 0
+        self.counters = {k: 0 for k in COUNTERS}
+        self._periodic: list[Periodic] = []
+        self._throttle: dict[str, tuple[float, int]] = {}
+        self._last_diag: tuple[Any, ...] | None = None
+        if 'use_sim_time' not in self._parameter_overrides:
+            self.set_parameters([Parameter('use_sim_time', value=sim_time)])
+        self.params = NodeParameters(self, config_cls, writable=writable, extra=extra,
+                                     on_change=self.on_config_change)
+        self.cfg = self.params.config
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
+        self.every(1.0, lambda late: self.publish_diagnostics())
+        # Readiness and publisher matches are re-checked often: a start waits on them.
+        self.every(0.1, lambda late: self.diagnostics_changed())
+
+    # -- hooks for subclasses --
+    def on_config_change(self, cfg: Any, changed: list[str]) -> None:
+        """Apply a validated configuration change (names of the changed parameters)."""
+        self.cfg = cfg
+
+    def status(self) -> tuple[int, str, dict[str, Any]]:
+        """``(level, message, extra values)`` of the node's diagnostics."""
+        return OK, 'running', {}
+
+    def ready(self) -> bool:
+        """Whether the node has what it needs for a deterministic first step."""
+        return True
+
+    # -- helpers --
+    def every(self, period: float, callback: Callable[[float], None],
+              sim: bool = False) -> Periodic:
+        """Run ``callback(lateness)`` every ``period`` s of wall (default) or sim time."""
+        clock = self._sim_seconds if sim else time.monotonic
+        task = Periodic(period, callback, clock)
+        self._periodic.append(task)
+        return task
+
+    def _sim_seconds(self) -> float:
+        return ns_to_s(self.get_clock().now().nanoseconds)
+
+    def reject(self, topic: str, reason: str) -> None:
+        """Count a rejected message and log it (first time, then at most every 5 s)."""
+        self.counters['messages_rejected'] += 1
+        self.warn_throttled(f'reject:{topic}', f'rejected a message on {topic}: {reason}')
+
+    def warn_throttled(self, key: str, text: str, period: float = 5.0) -> None:
+        now = time.monotonic()
+        last, suppressed = self._throttle.get(key, (-math.inf, 0))
+        if now - last >= period:
+            more = f' ({suppressed} more since the last report)' if suppressed else ''
+            self.get_logger().warning(text + more)
+            self._throttle[key] = (now, 0)
+        else:
+            self._throttle[key] = (last, suppressed + 1)
+
+    def matched_subscribers(self) -> dict[str, int]:
+        """Per stack topic this node publishes: subscriptions matched on the publisher side.
+
+        Reported in the diagnostics as ``subscribers <topic>`` so that a start can wait until
+        every publisher has matched every subscriber (a reliable sample written before the
+        writer has matched a reader is never sent to it).
+        """
+        return {p.topic_name: p.get_subscription_count() for p in self.publishers
+                if p.topic_name not in UNWATCHED_TOPICS}
+
+    def publish_diagnostics(self) -> None:
+        level, message, values = self.status()
+        ready = self.ready()
+        matched = self.matched_subscribers()
+        out: dict[str, Any] = {'ready': ready, **self.counters, **values,
+                               **{f'subscribers {t}': n for t, n in matched.items()}}
+        self._last_diag = (level, message, ready, tuple(sorted(matched.items())))
+        self.diag_pub.publish(diagnostic_array(self.get_clock().now().to_msg(),
+                                               self.get_fully_qualified_name(),
+                                               self.hardware_id, level, message, out))
+
+    def diagnostics_changed(self) -> None:
+        """Publish diagnostics now if level, message, readiness or publisher matches changed."""
+        level, message, _ = self.status()
+        state = (level, message, self.ready(), tuple(sorted(self.matched_subscribers().items())))
+        if self._last_diag != state:
+            self.publish_diagnostics()
+
+    def poll_tasks(self) -> None:
+        for task in self._periodic:
+            if task.enabled:
+                task.poll()
+
+    def next_wall_due(self) -> float:
+        """Earliest due time (monotonic s) of the wall tasks (sim tasks are polled)."""
+        due = math.inf
+        for task in self._periodic:
+            if task.enabled and task.clock is time.monotonic and task.due < due:
+                due = task.due
+        return due

@@ -1,0 +1,272 @@
+"""ROS parameters of a node, declared from its config dataclass (one schema, no second copy).
+
+:class:`NodeParameters` declares one parameter per leaf field of the node's config dataclass
+(:func:`wip_control.core.config.parameter_specs`: dotted names such as ``vehicle.M``), with a
+``ParameterDescriptor`` carrying the field's description, a range where the quantity has a
+natural one, and ``read_only`` for everything that is physics or structure (vehicle, geometry,
+initial state, timing, network sizes, the reference model's tables): only the names listed as
+writable by the node can change at run time.
+
+At start:
+
+* a parameter given in a params file or on the command line that the node does not declare is
+  an error naming it (a misspelled gain must not silently run with its default);
+* a value of the wrong ROS type (``15`` for a double: write ``15.0``) or outside its range is an
+  error naming the parameter;
+* the values are built into the config dataclass with :func:`wip_control.core.config.build`, whose
+  validation messages name the field.
+
+Any of these raises :class:`wip_control.ros.errors.StartupError`; the node's ``main`` prints it and
+exits with status 2. At run time an on-set callback rebuilds the dataclass with the changed
+values (a ``ConfigError`` text is the rejection reason) and a post-set callback hands the new
+configuration to the node, which applies it (e.g. ``AdaptiveTorqueController.set_gains``).
+"""
+
+from __future__ import annotations
+
+import array
+from collections.abc import Callable, Sequence
+import fnmatch
+import math
+from typing import Any
+
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+    SetParametersResult,
+)
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    ParameterException,
+    ParameterUninitializedException,
+)
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from wip_control.core.config import build, ConfigError, parameter_specs, ParamSpec
+from wip_control.ros.errors import StartupError
+
+INF = math.inf
+HALF_PI = 0.5 * math.pi
+
+#: Natural ranges of float parameters (fnmatch patterns on the dotted name). The dataclass
+#: validation is the authority (open bounds, cross-field rules); these ranges tell tools such
+#: as rqt_reconfigure the admissible interval and reject obvious mistakes early.
+FLOAT_RANGES: dict[str, tuple[float, float]] = {
+    'sim.control_period': (1e-5, 0.1),
+    'sim.duration': (0.0, INF),
+    'sim.fall_tilt': (0.0, HALF_PI),
+    'sim.continuous_step': (0.0, INF),
+    'initial.tilt': (-HALF_PI, HALF_PI),
+    'vehicle.[MmIiLdRg]*': (0.0, INF),
+    'geometry.*': (0.0, INF),
+    'disturbance.scale': (0.0, INF),
+    'safety.tilt_limit': (0.0, HALF_PI),
+    'safety.torque_limit': (0.0, INF),
+    'safety.state_timeout': (0.0, INF),
+    'lockstep_timeout': (0.0, INF),
+    'start_timeout': (0.0, INF),
+    'cmd_timeout': (0.0, INF),
+    'publish_period': (0.0, INF),
+    'shaping.time_constant': (0.0, INF),
+    'shaping.*_limit': (0.0, INF),
+    'shaping.stale_accel': (0.0, INF),
+    'adaptive.boundary_width': (0.0, INF),
+    'adaptive.theta_deadzone': (0.0, INF),
+    'adaptive.theta_leakage': (0.0, INF),
+    'baseline.k[13][12]': (0.0, INF),
+    'agict.gamma_w': (0.0, INF),
+    'agict.sigma': (0.0, INF),
+    'agict.w0_magnitude': (0.0, INF),
+    'lqr.grid_step': (0.0, INF),
+}
+INT_RANGES: dict[str, tuple[int, int]] = {
+    'sim.substeps': (1, 1000),
+    'agict.neurons': (1, 100000),
+    'agict.max_order': (1, 10),
+}
+#: Parameters every ROS node may carry that are not part of a config dataclass.
+ROS_PARAMETERS = ('use_sim_time', 'start_type_description_service')
+ROS_PREFIXES = ('qos_overrides.',)
+
+_TYPES = {
+    'float': ParameterType.PARAMETER_DOUBLE,
+    'int': ParameterType.PARAMETER_INTEGER,
+    'bool': ParameterType.PARAMETER_BOOL,
+    'str': ParameterType.PARAMETER_STRING,
+    'float_list': ParameterType.PARAMETER_DOUBLE_ARRAY,
+    'str_list': ParameterType.PARAMETER_STRING_ARRAY,
+}
+
+
+KIND_NAMES = {'float': 'a double', 'int': 'an integer', 'bool': 'a bool', 'str': 'a string',
+              'float_list': 'a list of doubles', 'str_list': 'a list of strings'}
+
+
+def _range_of(name: str, patterns: dict[str, Any]) -> Any:
+    for pattern, rng in patterns.items():
+        if fnmatch.fnmatchcase(name, pattern) or fnmatch.fnmatchcase(name, '*.' + pattern):
+            return rng
+    return None
+
+
+def descriptor(spec: ParamSpec, read_only: bool) -> ParameterDescriptor:
+    """The ``ParameterDescriptor`` of one parameter."""
+    desc = ParameterDescriptor(name=spec.name, type=_TYPES[spec.kind],
+                               description=spec.description, read_only=read_only)
+    if spec.kind == 'float':
+        rng = _range_of(spec.name, FLOAT_RANGES)
+        if rng is not None:
+            desc.floating_point_range = [FloatingPointRange(from_value=float(rng[0]),
+                                                            to_value=float(rng[1]), step=0.0)]
+    elif spec.kind == 'int':
+        rng = _range_of(spec.name, INT_RANGES)
+        if rng is not None:
+            desc.integer_range = [IntegerRange(from_value=rng[0], to_value=rng[1], step=1)]
+    if not read_only:
+        desc.additional_constraints = 'validated by the config dataclass when set'
+    return desc
+
+
+def to_python(value: Any) -> Any:
+    """A ROS parameter value as the plain Python value the config builder expects."""
+    if isinstance(value, array.array):
+        return list(value)
+    if isinstance(value, tuple):
+        return list(value)
+    return value
+
+
+def is_writable(name: str, writable: Sequence[str]) -> bool:
+    """Whether ``name`` is listed (or lies under a listed ``prefix.``) in ``writable``."""
+    return any(name == w or (w.endswith('.') and name.startswith(w)) for w in writable)
+
+
+class NodeParameters:
+    """The parameters of one node, declared from config dataclass ``config_cls``.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+    config_cls : type
+        The node's config dataclass.
+    writable : sequence of str
+        Names or prefixes (``'adaptive.'``) that may change at run time.
+    extra : sequence of ParamSpec
+        Node-level parameters outside the dataclass (read-only; read with :meth:`value`).
+    on_change : callable
+        ``on_change(new_config, changed_names)``, called after a validated change.
+    """
+
+    def __init__(self, node: Node, config_cls: type, *, writable: Sequence[str] = (),
+                 extra: Sequence[ParamSpec] = (),
+                 on_change: Callable[[Any, list[str]], None] | None = None) -> None:
+        self.node = node
+        self.config_cls = config_cls
+        self.writable = tuple(writable)
+        self.node_name = node.get_name()
+        self.specs = parameter_specs(config_cls())
+        self.extra = list(extra)
+        self._names = {s.name for s in self.specs}
+        self._on_change = on_change
+        self._pending: Any = None
+        overrides = getattr(node, '_parameter_overrides', {})  # what the params file/CLI set
+        known = self._names | {s.name for s in self.extra}
+        unknown = sorted(k for k in overrides if k not in known and k not in ROS_PARAMETERS
+                         and not k.startswith(ROS_PREFIXES))
+        if unknown:
+            raise StartupError(
+                f'{node.get_fully_qualified_name()}: parameter(s) {", ".join(unknown)} given in '
+                f'the parameters file or on the command line are not parameters of this node '
+                f'(misspelled? its parameters: {", ".join(sorted(known))})')
+        for spec in self.specs + self.extra:
+            ro = spec in self.extra or not is_writable(spec.name, self.writable)
+            # An empty list has no element type: declare such a parameter by its type.
+            value = Parameter.Type.STRING_ARRAY if spec.default == [] else spec.default
+            try:
+                node.declare_parameter(spec.name, value, descriptor(spec, ro))
+            except InvalidParameterTypeException as exc:
+                got = overrides.get(spec.name)
+                raise StartupError(
+                    f'{node.get_fully_qualified_name()}: parameter {spec.name!r} has the wrong '
+                    f'type: expected {KIND_NAMES[spec.kind]}'
+                    f'{" (write e.g. 15.0, not 15)" if "float" in spec.kind else ""}, got '
+                    f'{getattr(got, "value", got)!r}') from exc
+            except (InvalidParameterValueException, ParameterException) as exc:
+                raise StartupError(f'{node.get_fully_qualified_name()}: parameter '
+                                   f'{spec.name!r}: {exc}') from exc
+        try:
+            self.config = build(config_cls, self.flat(), f'{self.node_name}.')
+        except ConfigError as exc:
+            raise StartupError(f'{node.get_fully_qualified_name()}: {exc}') from exc
+        node.add_on_set_parameters_callback(self._validate)
+        node.add_post_set_parameters_callback(self._apply)
+
+    def flat(self) -> dict[str, Any]:
+        """Current dotted config values as plain Python values."""
+        return {s.name: to_python(self.node.get_parameter(s.name).value) for s in self.specs}
+
+    def value(self, name: str) -> Any:
+        """Current value of a (node-level or config) parameter.
+
+        An empty list in a params file leaves a parameter uninitialised (YAML ``[]`` has no
+        element type); such a parameter reads as its (empty) default.
+        """
+        try:
+            return to_python(self.node.get_parameter(name).value)
+        except ParameterUninitializedException:
+            return next(s.default for s in self.specs + self.extra if s.name == name)
+
+    def describe(self) -> str:
+        """The resolved configuration, one ``name = value`` per line (logged once at start)."""
+        lines = []
+        for spec in self.specs + self.extra:
+            ro = spec in self.extra or not is_writable(spec.name, self.writable)
+            lines.append(f'  {spec.name} = {self.value(spec.name)!r}'
+                         + ('' if ro else '   (writable)'))
+        return '\n'.join(lines)
+
+    def _validate(self, params: list[Parameter]) -> SetParametersResult:
+        changes = {p.name: to_python(p.value) for p in params if p.name in self._names}
+        if not changes:
+            self._pending = None
+            return SetParametersResult(successful=True)
+        flat = self.flat()
+        flat.update(changes)
+        try:
+            self._pending = (build(self.config_cls, flat, f'{self.node_name}.'), sorted(changes))
+        except ConfigError as exc:
+            self._pending = None
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _apply(self, params: list[Parameter]) -> None:
+        if self._pending is None:
+            return
+        cfg, changed = self._pending
+        self._pending = None
+        self.config = cfg
+        self.node.get_logger().info('parameters changed: ' + ', '.join(
+            f'{n} = {self.value(n)!r}' for n in changed))
+        if self._on_change is not None:
+            self._on_change(cfg, changed)
+
+
+def extra_spec(name: str, default: Any, description: str) -> ParamSpec:
+    """A node-level parameter outside the config dataclass."""
+    if isinstance(default, list) and all(isinstance(v, str) for v in default):
+        kind = 'str_list'
+    elif isinstance(default, bool):
+        kind = 'bool'
+    elif isinstance(default, int):
+        kind = 'int'
+    elif isinstance(default, float):
+        kind = 'float'
+    elif isinstance(default, str):
+        kind = 'str'
+    else:
+        raise TypeError(f'unsupported default {default!r} for {name}')
+    return ParamSpec(name, default, kind, description)

@@ -1,0 +1,100 @@
+"""The spin loop and the Jazzy ``main`` pattern of every node.
+
+Why a hand-written spin loop: ``rclpy.experimental.EventsExecutor`` dispatches callbacks 4-8x
+faster than ``SingleThreadedExecutor`` here, but in this build its ``spin()`` is broken and its
+timers misbehave. The loop calls ``spin_once(timeout)`` and runs the nodes' periodic tasks
+itself (wall clock via ``time.monotonic``, sim clock via the node's ROS clock), identically for
+both executors (``WIP_EXECUTOR=events|single``, default ``events``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+import os
+import sys
+import time
+from typing import Any
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+
+from wip_control.ros.errors import StartupError
+from wip_control.ros.node import StackNode
+
+
+def make_executor() -> Any:
+    """The executor named by ``WIP_EXECUTOR`` (``events``, default, or ``single``)."""
+    kind = os.environ.get('WIP_EXECUTOR', 'events')
+    if kind == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    if kind == 'single':
+        from rclpy.executors import SingleThreadedExecutor
+        return SingleThreadedExecutor()
+    raise StartupError(f'WIP_EXECUTOR must be "events" or "single", got {kind!r}')
+
+
+SIM_TASK_POLL = 0.002  # s wall between polls of sim-time tasks (each poll reads the ROS clock)
+
+
+def run_nodes(nodes: Iterable[StackNode], executor: Any = None,
+              until: Callable[[], bool] | None = None, max_wait: float = 0.05) -> None:
+    """Spin ``nodes`` until shutdown, every node finished, or ``until()`` is true.
+
+    Between ``spin_once`` calls only a clock read and a comparison run; the periodic tasks,
+    ``rclpy.ok()`` and ``until`` are checked when the earliest wall task is due, every
+    :data:`SIM_TASK_POLL` s when a node has sim-time tasks, and at least every ``max_wait`` s.
+    A node that finishes ends the wait at once.
+    """
+    nodes = list(nodes)
+    ex = executor or make_executor()
+    for node in nodes:
+        ex.add_node(node)
+    has_sim = any(task.clock is not time.monotonic for n in nodes for task in n._periodic)
+    monotonic = time.monotonic
+    next_poll = 0.0
+    try:
+        while True:
+            now = monotonic()
+            if now >= next_poll:
+                if not rclpy.ok():
+                    return
+                for node in nodes:
+                    node.poll_tasks()
+                if until is not None and until():
+                    return
+                now = monotonic()
+                next_poll = min(min(n.next_wall_due() for n in nodes), now + max_wait)
+                if has_sim:
+                    next_poll = min(next_poll, now + SIM_TASK_POLL)
+            if all(n.finished for n in nodes):
+                return
+            ex.spin_once(timeout_sec=max(next_poll - now, 0.0))
+    finally:
+        for node in nodes:
+            ex.remove_node(node)
+
+
+def node_main(factory: Callable[[], StackNode], args: list[str] | None = None) -> int:
+    """The Jazzy main pattern for one node: init, build, spin, clean shutdown.
+
+    Returns the process exit code: 0 for a clean end or SIGINT/SIGTERM, 2 when the node cannot
+    start (the message, naming the parameter, goes to stderr), the node's ``exit_code``
+    otherwise.
+    """
+    rclpy.init(args=sys.argv if args is None else args)
+    node: StackNode | None = None
+    try:
+        node = factory()
+        run_nodes([node])
+        return node.exit_code
+    except StartupError as exc:
+        print(f'[{getattr(factory, "__name__", "node")}] cannot start: {exc}', file=sys.stderr,
+              flush=True)
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 0 if node is None else node.exit_code
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()

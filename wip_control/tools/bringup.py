@@ -1,0 +1,645 @@
+"""``wip-bringup``: the whole stack as separate ROS processes, one run, one summary.
+
+Resolves the configuration (``--config``, ``--scenario``, ``--set``, ``--mode``,
+``--duration``: the same as ``wip-paper``), writes it as a params file into the run directory,
+starts the recorder (unless ``--no-record``) and every node of :mod:`wip_control.tools.graph` as
+its
+own process with that ``--params-file``, waits until each one reports ``ready`` on
+``/diagnostics`` (and the recorder and this process's collector are subscribed), calls the
+plant's ``~/start``, waits for the plant to finish, stops every process like ``ros2 launch``
+(SIGINT, then SIGTERM, then SIGKILL), and prints the metrics of ``wip-paper`` computed from
+what the collector received. Exit status: 0 for a completed run (a fall is a result, shown in
+the table), 1 when a node died, did not get ready or the run stalled (the message names the
+node), 2 for a configuration error.
+
+Discovery is limited to this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) unless
+``--discovery subnet``; the domain is ``ROS_DOMAIN_ID`` of the environment, or a free one with
+``--isolated``. DDS security is not available in the PyPI Fast DDS build.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+from dataclasses import dataclass, field
+import datetime as dt
+import importlib.util
+import json
+import math
+import os
+from pathlib import Path
+import sys
+import time
+from typing import Any
+
+import numpy as np
+
+from wip_control.core.closed_loop import SIGNALS
+from wip_control.core.config import (
+    ConfigError,
+    CONTROLLERS,
+    load_config,
+    packaged_config,
+    StackConfig,
+)
+from wip_control.core.metrics import compute_metrics, format_table
+from wip_control.tools import graph, processes
+from wip_control.wire.layouts import (
+    CONTROLLER_STATE,
+    CONTROLLER_STATE_LAYOUT,
+    DEFAULT_NAMESPACE,
+    JOINT_STATES,
+    ODOM,
+    REFERENCE_MODEL,
+    resolve,
+    TILT_REFERENCE,
+    TILT_REFERENCE_LAYOUT,
+    TOPIC_TYPES,
+    WHEEL_TORQUE_CMD,
+)
+from wip_sim.kinematics import body_state, Geometry, Measurement
+from wip_sim.simulator import PACING
+
+STOP_TIMEOUT = 5.0  # s per escalation stage (SIGINT -> SIGTERM -> SIGKILL), as ros2 launch
+DRAIN_TIMEOUT = 3.0  # s to receive the last messages after the plant ended
+MIN_STALL_TIMEOUT = 10.0  # s without a new state before the run counts as stalled
+
+
+class BringupError(RuntimeError):
+    """The run failed; the message names the node or the condition."""
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(prog='wip-bringup', description=__doc__.splitlines()[0])
+    ap.add_argument('--config', default=None,
+                    help='parameters YAML (default: the packaged config/paper.yaml)')
+    ap.add_argument('--scenario', default=None, help='named scenario of the config file')
+    ap.add_argument('--set', dest='overrides', action='append', default=[],
+                    metavar='NODE.PARAM=VALUE', help='override a parameter (repeatable)')
+    ap.add_argument('--controller', choices=CONTROLLERS, default='adaptive')
+    ap.add_argument('--mode', choices=PACING, default=None,
+                    help='plant pacing (default: plant.sim.pacing of the config, lockstep)')
+    ap.add_argument('--duration', type=float, default=None, help='run length, s')
+    ap.add_argument('--isolated', action='store_true',
+                    help="use a free ROS_DOMAIN_ID instead of the environment's")
+    ap.add_argument('--discovery', choices=('localhost', 'subnet'), default='localhost',
+                    help='ROS_AUTOMATIC_DISCOVERY_RANGE of every process (default localhost)')
+    ap.add_argument('--namespace', default=DEFAULT_NAMESPACE, help='namespace of the stack')
+    rec = ap.add_mutually_exclusive_group()
+    rec.add_argument('--record', type=Path, default=None, metavar='DIR',
+                     help='record the run into this bag directory (default: <run dir>/bag)')
+    rec.add_argument('--no-record', action='store_true', help='do not record')
+    ap.add_argument('--run-dir', type=Path, default=None,
+                    help='run directory (default: runs/<UTC time>_<scenario>_<controller>)')
+    ap.add_argument('--clock-every', type=int, default=1, metavar='N',
+                    help='the plant publishes /clock every N-th step (default 1; a benchmark '
+                         'knob: fewer /clock messages per step)')
+    ap.add_argument('--composed', action='store_true',
+                    help='run every stack node in one process (one executor) instead of one '
+                         'process per node')
+    return ap.parse_args(argv)
+
+
+# ---------------------------------------------------------------------------------------------
+# The collector: an rclpy node in this process, subscribed before the start.
+
+class Collector:
+    """Raw subscriptions to the stack topics, ``/diagnostics`` readiness, the start call."""
+
+    def __init__(self, namespace: str, controller: str) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.node import Node
+
+        from wip_control.ros import qos, spin
+        self.node = Node('bringup_collector', namespace=namespace)
+        # What the summary needs, and no more: every subscription costs a DDS delivery per step
+        # on this machine's two cores. The torques are in controller_state (and the applied
+        # ones in joint_states efforts); reference_model is in the bag when recording.
+        self.topics = [JOINT_STATES, ODOM, TILT_REFERENCE, CONTROLLER_STATE]
+        self.raw: dict[str, list[bytes]] = {t: [] for t in self.topics}
+        self.subs = {}
+        for topic in self.topics:
+            msg_type = _message_class(TOPIC_TYPES[topic])
+            self.subs[topic] = self.node.create_subscription(
+                msg_type, topic, self.raw[topic].append, qos.COLLECTOR_QOS, raw=True)
+        self.statuses: dict[str, tuple[int, str, dict[str, str]]] = {}
+        # The other nodes' statuses when the plant reported the end of the run (afterwards the
+        # controller rightly reports its state stale: the plant is gone).
+        self.plant_fqn = resolve('plant', namespace)
+        self.at_finish: dict[str, tuple[int, str, dict[str, str]]] | None = None
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
+                                      qos.DIAGNOSTICS_QOS)
+        self.executor = spin.make_executor()
+        self.executor.add_node(self.node)
+
+    def _on_diagnostics(self, msg: Any) -> None:
+        from wip_control.ros import diagnostics
+        for status in msg.status:
+            values = diagnostics.status_values(status)
+            if status.name == self.plant_fqn and values.get('finished') == 'true' and \
+                    self.at_finish is None:
+                self.at_finish = {k: v for k, v in self.statuses.items() if k != self.plant_fqn}
+            self.statuses[status.name] = (diagnostics.status_level(status), status.message,
+                                          values)
+
+    def subscribed(self) -> bool:
+        return all(s.get_publisher_count() > 0 for s in self.subs.values())
+
+    def unsubscribed(self) -> list[str]:
+        return [t for t, s in self.subs.items() if s.get_publisher_count() == 0]
+
+    def node_ready(self, fqn: str) -> bool:
+        return self.statuses.get(fqn, (0, '', {}))[2].get('ready') == 'true'
+
+    def unmatched(self, fqn: str) -> list[str]:
+        """Topics of node ``fqn`` whose publisher has matched fewer subscriptions than the graph
+        (as this process sees it) has: a sample written now would not reach all of them."""
+        values = self.statuses.get(fqn, (0, '', {}))[2]
+        short = []
+        for key, count in values.items():
+            if not key.startswith('subscribers '):
+                continue
+            topic = key[len('subscribers '):]
+            if int(count) < self.node.count_subscribers(topic):
+                short.append(topic)
+        return short
+
+    def spin(self, seconds: float) -> None:
+        deadline = time.monotonic() + seconds
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return
+            self.executor.spin_once(timeout_sec=min(left, 0.05))
+
+    def call_trigger(self, service: str, timeout: float) -> tuple[bool, str]:
+        from std_srvs.srv import Trigger
+        client = self.node.create_client(Trigger, service)
+        deadline = time.monotonic() + timeout
+        while not client.service_is_ready():
+            if time.monotonic() > deadline:
+                raise BringupError(f'service {service} not available after {timeout} s')
+            self.spin(0.05)
+        future = client.call_async(Trigger.Request())
+        while not future.done():
+            if time.monotonic() > deadline:
+                raise BringupError(f'no answer from {service} after {timeout} s')
+            self.executor.spin_once(timeout_sec=0.05)
+        result = future.result()
+        return bool(result.success), str(result.message)
+
+    def close(self) -> None:
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()
+
+
+def _message_class(type_name: str) -> type:
+    pkg, _, name = type_name.split('/')
+    return getattr(importlib.import_module(f'{pkg}.msg'), name)
+
+
+# ---------------------------------------------------------------------------------------------
+# Turning what was collected into per-step arrays and the closed_loop signals.
+
+@dataclass
+class Collected:
+    """Per-step data of a graph run, joined by stamp (first message of each stamp)."""
+
+    t_ns: np.ndarray                      # (N,) int64
+    joints: np.ndarray                    # (N, 8) Measurement fields
+    odom: np.ndarray                      # (N, 5) x, y, yaw, v, omega
+    tilt_reference: np.ndarray            # (N, 18)
+    controller_state: np.ndarray          # (N, 17)
+    torque: np.ndarray                    # (N, 3) stamp, tau_left, tau_right (controller)
+    signals: dict[str, np.ndarray] = field(default_factory=dict)
+    incomplete: int = 0                   # states without every message
+
+    def save(self, path: Path) -> None:
+        np.savez(path, t_ns=self.t_ns, joints=self.joints, odom=self.odom,
+                 tilt_reference=self.tilt_reference, controller_state=self.controller_state,
+                 torque=self.torque, **{f'signal_{k}': v for k, v in self.signals.items()})
+
+
+def assemble(raw: dict[str, list[bytes]], geometry: Geometry) -> Collected:
+    """Decode the collected bytes and join them by stamp into per-step arrays."""
+    from wip_control.ros import codecs, errors
+    joints_c, odom_c = codecs.JointStateCodec(), codecs.OdometryCodec()
+    tilt_c = codecs.ArrayCodec(TILT_REFERENCE_LAYOUT)
+    cstate_c = codecs.ArrayCodec(CONTROLLER_STATE_LAYOUT)
+
+    def by_stamp(items: list[bytes], decode: Callable[[bytes], tuple[int, Any]]) -> dict:
+        out: dict[int, Any] = {}
+        for buf in items:
+            try:
+                t_ns, value = decode(buf)
+            except errors.InputError:
+                continue
+            out.setdefault(t_ns, value)
+        return out
+
+    joints = by_stamp(raw[JOINT_STATES], joints_c.decode)
+    odom = by_stamp(raw[ODOM], lambda b: (lambda r: (r[0], r[1:]))(odom_c.decode(b)))
+
+    def arr(codec: Any) -> Callable[[bytes], tuple[int, Any]]:
+        def decode(buf: bytes) -> tuple[int, Any]:
+            values = codec.decode(buf, finite=False)
+            return codecs.stamp_ns_of(values), values
+        return decode
+
+    tilt = by_stamp(raw[TILT_REFERENCE], arr(tilt_c))
+    cstate = by_stamp(raw[CONTROLLER_STATE], arr(cstate_c))
+    stamps = sorted(joints)
+    complete = [t for t in stamps if t in odom and t in tilt and t in cstate]
+    n = len(complete)
+    nan = math.nan
+    out = Collected(
+        t_ns=np.array(complete, dtype=np.int64),
+        joints=np.array([joints[t] for t in complete], dtype=float).reshape(n, 8),
+        odom=np.array([odom[t] for t in complete], dtype=float).reshape(n, 5),
+        tilt_reference=np.array([tilt[t] for t in complete], dtype=float).reshape(
+            n, len(TILT_REFERENCE_LAYOUT)),
+        controller_state=np.array([cstate[t] for t in complete], dtype=float).reshape(
+            n, len(CONTROLLER_STATE_LAYOUT)),
+        torque=np.zeros((n, 3)), incomplete=len(stamps) - n)
+    ti, ci = TILT_REFERENCE_LAYOUT.index, CONTROLLER_STATE_LAYOUT.index
+    out.torque = out.controller_state[:, [ci('stamp'), ci('tau_left'), ci('tau_right')]]
+    rows = []
+    for k, t_ns in enumerate(complete):
+        b = body_state(Measurement(*out.joints[k]), geometry)
+        tr, cs, od = out.tilt_reference[k], out.controller_state[k], out.odom[k]
+        rows.append([t_ns / 1e9, b.yaw, b.s, b.tilt, b.omega, b.v, b.tilt_rate, od[0], od[1],
+                     tr[ti('yaw_d')], tr[ti('yaw_rate_d')], tr[ti('tilt_d')],
+                     tr[ti('tilt_rate_d')], tr[ti('tilt_acc_d')], tr[ti('x_d')], tr[ti('v_d')],
+                     tr[ti('x_r')], tr[ti('v_r')], tr[ti('w_norm')], cs[ci('z_yaw')],
+                     cs[ci('z_tilt')], cs[ci('theta_hat_0')], cs[ci('theta_hat_1')],
+                     cs[ci('theta_hat_2')], cs[ci('theta_hat_3')], cs[ci('tau1')],
+                     cs[ci('tau2')], cs[ci('tau_left')], cs[ci('tau_right')], tr[ti('cmd_v')],
+                     tr[ti('cmd_omega')]])
+    data = np.array(rows, dtype=float).reshape(-1, len(SIGNALS)) if rows else \
+        np.full((0, len(SIGNALS)), nan)
+    out.signals = {k: data[:, i] for i, k in enumerate(SIGNALS)}
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# The run.
+
+@dataclass
+class RunReport:
+    """Outcome of :func:`run` (also written as ``summary.json``)."""
+
+    ok: bool
+    message: str
+    run_dir: Path
+    steps: int = 0
+    metrics: dict[str, Any] = field(default_factory=dict)
+    plant: dict[str, str] = field(default_factory=dict)
+    counters: dict[str, dict[str, str]] = field(default_factory=dict)
+    stopped: dict[str, str] = field(default_factory=dict)
+    bag: str = ''
+    cpu: dict[str, float] = field(default_factory=dict)  # CPU s per process during the run
+
+
+def default_run_dir(scenario: str | None, controller: str) -> Path:
+    stamp = dt.datetime.now(dt.UTC).strftime('%Y%m%dT%H%M%SZ')
+    return Path('runs') / f'{stamp}_{scenario or "default"}_{controller}'
+
+
+def resolve_config(args: argparse.Namespace) -> tuple[Path, StackConfig]:
+    path = Path(args.config) if args.config else packaged_config('paper.yaml')
+    overrides = list(args.overrides)
+    if args.mode:
+        overrides.append(f'plant.sim.pacing={args.mode}')
+    if args.duration is not None:
+        overrides.append(f'plant.sim.duration={float(args.duration)!r}')
+    return path, load_config(path, args.scenario, overrides)
+
+
+def _recorder_available() -> bool:
+    return importlib.util.find_spec('wip_control.nodes.recorder') is not None
+
+
+class _Run:
+    """One bringup run; :meth:`execute` does the work, the caller prints."""
+
+    def __init__(self, args: argparse.Namespace, cfg: StackConfig, run_dir: Path,
+                 domain: int, out: Callable[[str], None]) -> None:
+        self.args = args
+        self.cfg = cfg
+        self.run_dir = run_dir
+        self.domain = domain
+        self.out = out
+        self.ns = args.namespace
+        self.nodes = graph.nodes_for(args.controller)
+        self.fqn = {n.name: resolve(n.name, self.ns) for n in self.nodes}
+        env = processes.ros_environment(domain, localhost_only=args.discovery == 'localhost')
+        if args.discovery == 'subnet':
+            env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SUBNET'
+        self.env = env
+        self.group = processes.ProcessGroup(run_dir / 'logs', env, sigint_timeout=STOP_TIMEOUT,
+                                            sigterm_timeout=STOP_TIMEOUT)
+        self.collector: Collector | None = None
+        self.bag: Path | None = None
+        self.ready_file = run_dir / 'recorder_ready.json'
+        self.plant_proc = 'stack' if args.composed else 'plant'
+        self.cpu: dict[str, float] = {}
+
+    # -- helpers --
+    def cpu_seconds(self) -> dict[str, float]:
+        """CPU time (user + system, s) used so far by each running child."""
+        out = {}
+        tick = os.sysconf('SC_CLK_TCK')
+        for name, m in self.group.processes.items():
+            try:
+                fields = Path(f'/proc/{m.proc.pid}/stat').read_text().rsplit(')', 1)[1].split()
+            except OSError:
+                continue
+            out[name] = (int(fields[11]) + int(fields[12])) / tick
+        return out
+
+    def _dead(self) -> list[str]:
+        return [name for name, m in self.group.processes.items() if m.proc.poll() is not None]
+
+    def _describe_death(self, name: str) -> str:
+        m = self.group.processes[name]
+        tail = (m.errors().strip() or m.output().strip())[-1500:]
+        return f'{name} exited with status {m.proc.returncode}' + \
+            (f'; its last output:\n{tail}' if tail else '')
+
+    def _wait(self, predicate: Callable[[], bool], timeout: float, what: str,
+              allow_exit: tuple[str, ...] = ()) -> None:
+        assert self.collector is not None
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            dead = [d for d in self._dead() if d not in allow_exit]
+            if dead:
+                raise BringupError('; '.join(self._describe_death(d) for d in dead))
+            if time.monotonic() > deadline:
+                raise BringupError(f'timed out after {timeout:g} s waiting for {what}')
+            self.collector.spin(0.05)
+
+    def _recorder_topics(self) -> list[str]:
+        topics = [JOINT_STATES, ODOM, TILT_REFERENCE, WHEEL_TORQUE_CMD, CONTROLLER_STATE,
+                  'cmd_vel', '/clock']
+        if self.args.controller == 'adaptive':
+            topics.append(REFERENCE_MODEL)
+        return [resolve(t, self.ns) for t in topics]
+
+    # -- stages --
+    def start_processes(self, params: Path) -> None:
+        if self.bag is not None:
+            from wip_control.bag.ready import read_ready_file
+            cmd = graph.command('recorder', [
+                '--ros-args', '-r', '__node:=recorder', '-r', f'__ns:={self.ns}',
+                '-p', f'output:={self.bag}', '-p', f'ready_file:={self.ready_file}',
+                '-p', f'run_parameters_file:={params}', '-p', 'use_sim_time:=true'])
+            self.group.start('recorder', cmd)
+            self._wait(lambda: (read_ready_file(self.ready_file) or {}).get('state')
+                       == 'recording', 30.0, 'the recorder to open its bag')
+        if self.args.composed:
+            self.group.start('stack', [sys.executable, '-m', 'wip_control.tools.graph',
+                                       '--composed',
+                                       self.args.controller,
+                                       *graph.ros_arguments(None, str(params), self.ns)])
+            self.out(f'processes: stack (pid {self.group.processes["stack"].proc.pid})')
+            return
+        for node in self.nodes:
+            self.group.start(node.name, graph.command(
+                node.executable, graph.ros_arguments(node.name, str(params), self.ns)))
+        self.out('processes: ' + ', '.join(f'{n} (pid {m.proc.pid})'
+                                           for n, m in self.group.processes.items()))
+
+    def wait_ready(self) -> None:
+        assert self.collector is not None
+        collector = self.collector
+
+        def everything_ready() -> bool:
+            if not collector.subscribed():
+                return False
+            if not all(collector.node_ready(f) for f in self.fqn.values()):
+                return False
+            # Both directions of every match: each publisher has matched every subscriber
+            # (the recorder and the collector included) before the plant's first step.
+            if any(collector.unmatched(f) for f in self.fqn.values()):
+                return False
+            if self.bag is not None:
+                from wip_control.bag.ready import recording_with_publishers
+                return recording_with_publishers(self.ready_file,
+                                                 self._recorder_topics()) is not None
+            return True
+
+        try:
+            self._wait(everything_ready, self.cfg.plant.start_timeout, 'every node to be ready')
+        except BringupError as exc:
+            if 'timed out' not in str(exc):
+                raise
+            waiting = [f for f in self.fqn.values() if not collector.node_ready(f)]
+            detail = []
+            if waiting:
+                detail.append('not ready: ' + ', '.join(
+                    f'{f} ({collector.statuses[f][1]})' if f in collector.statuses
+                    else f'{f} (no /diagnostics)' for f in waiting))
+            if not collector.subscribed():
+                detail.append('no publisher seen on ' + ', '.join(collector.unsubscribed()))
+            for f in self.fqn.values():
+                if collector.unmatched(f):
+                    detail.append(f'{f} has not matched every subscriber of '
+                                  + ', '.join(collector.unmatched(f)))
+            raise BringupError(f'{exc}: ' + '; '.join(detail)) from None
+
+    def run_until_end(self) -> None:
+        assert self.collector is not None
+        collector = self.collector
+        steps = self.cfg.plant.sim.steps
+        stall = max(MIN_STALL_TIMEOUT, 3.0 * self.cfg.plant.lockstep_timeout)
+        ok, message = collector.call_trigger(resolve('plant/start', self.ns), 10.0)
+        if not ok:
+            raise BringupError(f'plant refused to start: {message}')
+        t0 = time.monotonic()
+        cpu0 = self.cpu_seconds()
+        count, last_change = 0, time.monotonic()
+        self.out(f'started: {steps + 1} states, {self.cfg.plant.sim.pacing} pacing')
+        plant = self.group.processes[self.plant_proc]
+        while plant.proc.poll() is None:
+            dead = self._dead()
+            if dead:
+                raise BringupError('; '.join(self._describe_death(d) for d in dead))
+            n = len(collector.raw[JOINT_STATES])
+            if n >= steps:  # the plant is about to end: its CPU time is still readable
+                cpu1 = self.cpu_seconds()
+                self.cpu = {k: cpu1[k] - cpu0[k] for k in cpu1 if k in cpu0}
+            if n != count:
+                count, last_change = n, time.monotonic()
+            elif time.monotonic() - last_change > stall:
+                raise BringupError(f'run stalled: no new joint_states for {stall:g} s after '
+                                   f'{count} states')
+            collector.spin(0.05)
+        self.wall = time.monotonic() - t0
+        if plant.proc.returncode != 0:
+            raise BringupError(self._describe_death(self.plant_proc))
+        # The plant ended after the torque of its last state: take what is still in flight.
+        cstate_c = self.collector.codecs.ArrayCodec(CONTROLLER_STATE_LAYOUT)
+        last_ns = self.cfg.plant.sim.steps * self.cfg.plant.sim.period_ns
+        lockstep = self.cfg.plant.sim.pacing == 'lockstep'
+        deadline = time.monotonic() + (DRAIN_TIMEOUT if lockstep else 0.5)
+
+        def have_last() -> bool:
+            for buf in reversed(collector.raw[CONTROLLER_STATE][-10:]):
+                try:
+                    if self.collector.codecs.stamp_ns_of(cstate_c.decode(buf, False)) >= last_ns:
+                        return True
+                except self.collector.errors.InputError:
+                    continue
+            return False
+
+        while time.monotonic() < deadline and not (lockstep and have_last()):
+            collector.spin(0.05)
+        collector.spin(0.1)
+
+    def stop_all(self) -> dict[str, str]:
+        stopped: dict[str, str] = {}
+        try:
+            results = self.group.stop_all()
+        except TimeoutError as exc:
+            self.out(f'warning: {exc}')
+            results = dict(self.group.results)
+        for name, res in results.items():
+            stopped[name] = f'{res.how.value} (status {res.returncode})'
+        return stopped
+
+
+def run(args: argparse.Namespace, out: Callable[[str], None] = print) -> RunReport:
+    """One bringup run (see the module docstring); never raises for a failed run."""
+    cfg_path, cfg = resolve_config(args)  # ConfigError: the caller reports it
+    run_dir = args.run_dir or default_run_dir(args.scenario, args.controller)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    extra = graph.plant_extra(False)
+    if args.clock_every != 1:
+        extra['plant']['clock_every_steps'] = args.clock_every
+    params = graph.write_params(cfg, run_dir / 'params.yaml', extra)
+    lease = processes.allocate_domain_id() if args.isolated else None
+    domain = lease.domain_id if lease else int(os.environ.get('ROS_DOMAIN_ID', '0') or 0)
+    report = RunReport(False, '', run_dir)
+    record = not args.no_record
+    if record and not _recorder_available():
+        out('note: the recorder is not available in this install; not recording')
+        record = False
+    if record:
+        report.bag = str(args.record or run_dir / 'bag')
+    out(f'wip-bringup: {cfg_path}  scenario={args.scenario or "-"}  '
+        f'controller={args.controller}  mode={cfg.plant.sim.pacing}  '
+        f'duration={cfg.plant.sim.duration:g} s  domain={domain}'
+        f'{" (isolated)" if lease else ""}, {args.discovery} discovery'
+        f'{", composed" if args.composed else ""}')
+    the_run = _Run(args, cfg, run_dir, domain, out)
+    the_run.bag = Path(report.bag) if record else None
+    # This process's own ROS context: same domain and discovery as the children.
+    for key in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_STATIC_PEERS'):
+        if key in the_run.env:
+            os.environ[key] = the_run.env[key]
+    import rclpy
+    rclpy.init(args=[], domain_id=domain)
+    try:
+        the_run.collector = Collector(args.namespace, args.controller)
+        the_run.start_processes(params)
+        the_run.wait_ready()
+        the_run.run_until_end()
+        report.ok = True
+    except BringupError as exc:
+        report.message = str(exc)
+    except KeyboardInterrupt:
+        report.message = 'interrupted'
+    finally:
+        report.stopped = the_run.stop_all()
+        report.cpu = the_run.cpu
+        collector = the_run.collector
+        if collector is not None:
+            statuses = dict(collector.statuses)
+            statuses.update(collector.at_finish or {})
+            report.plant = statuses.get(the_run.fqn['plant'], (0, '', {}))[2]
+            for name, fqn in the_run.fqn.items():
+                if fqn in statuses:
+                    values = statuses[fqn][2]
+                    report.counters[name] = {k: values.get(k, '0') for k in
+                                             ('messages_rejected', 'stale_inputs',
+                                              'lockstep_misses', 'overruns')}
+            raw = collector.raw
+            collector.close()
+        else:
+            raw = {}
+        rclpy.try_shutdown()
+        if lease is not None:
+            lease.release()
+    for name, how in report.stopped.items():
+        if report.ok and not how.startswith(('sigint (status 0)', 'already_exited (status 0)')):
+            report.ok = False
+            report.message = f'{name} did not stop cleanly: {how}'
+    if raw:
+        geometry = Geometry(R=cfg.plant.vehicle.R, d=cfg.plant.vehicle.d)
+        collected = assemble(raw, geometry)
+        collected.save(run_dir / 'collected.npz')
+        report.steps = len(collected.t_ns)
+        if report.steps:
+            fell = report.plant.get('fell') == 'true' or bool(
+                np.any(np.abs(collected.signals['tilt']) > cfg.plant.sim.fall_tilt))
+            report.metrics = compute_metrics(collected.signals, fell)
+        # Lockstep answers every state; in realtime a node that falls behind skips states.
+        if report.ok and cfg.plant.sim.pacing == 'lockstep' and \
+                report.steps != cfg.plant.sim.steps + 1 and report.plant.get('fell') != 'true':
+            report.ok = False
+            report.message = (f'collected {report.steps} complete steps of '
+                              f'{cfg.plant.sim.steps + 1} ({collected.incomplete} incomplete)')
+    (run_dir / 'summary.json').write_text(json.dumps({
+        'ok': report.ok, 'message': report.message, 'steps': report.steps,
+        'metrics': report.metrics, 'plant': report.plant, 'counters': report.counters,
+        'stopped': report.stopped, 'bag': report.bag, 'cpu_s': report.cpu,
+        'controller': args.controller, 'mode': cfg.plant.sim.pacing, 'domain': domain},
+        indent=2, sort_keys=True) + '\n')
+    return report
+
+
+def format_summary(report: RunReport, name: str) -> str:
+    lines = []
+    if report.metrics:
+        lines.append(format_table({name: report.metrics}))
+    p = report.plant
+    if p:
+        line = (f'graph: {p.get("step", "?")}/{p.get("steps_total", "?")} steps in '
+                f'{p.get("wall_s", "?")} s wall: {p.get("steps_per_s", "?")} steps/s, '
+                f'real-time factor {p.get("rtf", "?")}')
+        if 'jitter_p50_us' in p:
+            line += (f'; period jitter p50 {p["jitter_p50_us"]} us, p99 {p["jitter_p99_us"]} us'
+                     f', overruns {p.get("overruns", "0")}')
+        if 'cmd_age_p50_ms' in p:
+            line += f'; command age p50 {p["cmd_age_p50_ms"]} ms, max {p["cmd_age_max_ms"]} ms'
+        lines.append(line)
+    if report.counters:
+        totals = {k: sum(int(c.get(k, '0') or 0) for c in report.counters.values())
+                  for k in ('messages_rejected', 'stale_inputs', 'lockstep_misses', 'overruns')}
+        lines.append('counters: ' + ', '.join(f'{k} {v}' for k, v in totals.items()))
+    if report.cpu and report.steps:
+        lines.append('CPU per step (us): ' + ', '.join(
+            f'{n} {1e6 * c / report.steps:.0f}' for n, c in report.cpu.items()))
+    if report.stopped:
+        lines.append('stopped: ' + ', '.join(f'{n}: {h}' for n, h in report.stopped.items()))
+    lines.append(f'run directory: {report.run_dir} (params.yaml, logs/, collected.npz, '
+                 f'summary.json{", bag: " + report.bag if report.bag else ""})')
+    if not report.ok:
+        lines.append(f'FAILED: {report.message}')
+    return '\n'.join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    try:
+        report = run(args)
+    except ConfigError as exc:
+        print(f'wip-bringup: {exc}', file=sys.stderr)
+        return 2
+    name = f'{args.controller} (graph)'
+    print(format_summary(report, name), flush=True)
+    return 0 if report.ok else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())

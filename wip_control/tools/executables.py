@@ -1,0 +1,29 @@
+"""The one table of executables: ``ros2 run wip_control <name>`` targets and the console tools.
+
+Plain data with no imports, so that ``setup.py`` reads it with :func:`runpy.run_path` at build
+time without importing the package (whose modules import numpy and rclpy), and
+:mod:`wip_control.tools.graph` imports the same dicts.
+"""
+
+#: ``ros2 run wip_control <name>`` -> ``module:function`` entry point.
+ROS_EXECUTABLES: dict[str, str] = {
+    'plant': 'wip_control.nodes.plant:main',
+    'trajectory_generator': 'wip_control.nodes.trajectory:main',
+    'reference_model': 'wip_control.nodes.reference:main',
+    'adaptive_controller': 'wip_control.nodes.controller:main_adaptive',
+    'baseline_controller': 'wip_control.nodes.controller:main_baseline',
+    'command': 'wip_control.nodes.command:main',
+    'recorder': 'wip_control.nodes.recorder:main',
+    'player': 'wip_control.nodes.player:main',
+    'bringup': 'wip_control.tools.bringup:main',
+}
+
+#: Command-line tools on ``PATH`` (each also reachable with ``python -m <module>``).
+CLI_TOOLS: dict[str, str] = {
+    'wip-paper': 'wip_control.tools.paper:main',
+    'wip-bringup': 'wip_control.tools.bringup:main',
+    'wip-bag': 'wip_control.tools.bag_cli:main',
+    'wip-play': 'wip_control.nodes.player:main',
+    'wip-plot': 'wip_control.tools.plot:main',
+    'wip-sweep': 'wip_control.tools.sweep:main',
+}

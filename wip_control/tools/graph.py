@@ -1,0 +1,166 @@
+"""The node graph of one run: which executables, with which names and parameters.
+
+Shared by ``wip-bringup`` and ``launch/wip.launch.py`` (a test keeps them and ``setup.py`` in
+step), and runnable:
+
+* ``python -m wip_control.tools.graph <executable> [--ros-args ...]`` runs one executable of
+  :data:`EXECUTABLES` (what ``ros2 run wip_control <executable>`` runs), so bringup starts
+  exactly the installed entry points without depending on where the scripts were installed;
+* ``python -m wip_control.tools.graph --composed adaptive|baseline [--ros-args ...]`` runs every
+node
+  of the graph in this one process on one executor (a "composed" graph: one DDS participant,
+  no inter-process hops; see ``bench/bench_graph.py``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+import importlib
+import sys
+from typing import Any, NamedTuple
+
+from wip_control.core.config import CONTROLLERS, params_document, StackConfig
+from wip_control.tools.executables import ROS_EXECUTABLES
+from wip_control.wire.layouts import DEFAULT_NAMESPACE
+
+#: ``ros2 run wip_control <name>`` -> entry point (the one table, also read by ``setup.py``).
+EXECUTABLES: dict[str, str] = ROS_EXECUTABLES
+
+
+class GraphNode(NamedTuple):
+    """One node of the stack: its name (= params-file section) and executable."""
+
+    name: str
+    executable: str
+    factory: str  # 'module:Class' (composed mode)
+
+
+#: Every stack node, in start order (the plant last: it waits for the others anyway).
+STACK_NODES: tuple[GraphNode, ...] = (
+    GraphNode('command', 'command', 'wip_control.nodes.command:CommandNode'),
+    GraphNode('trajectory_generator', 'trajectory_generator',
+              'wip_control.nodes.trajectory:TrajectoryNode'),
+    GraphNode('reference_model', 'reference_model', 'wip_control.nodes.reference:ReferenceNode'),
+    GraphNode('adaptive_controller', 'adaptive_controller',
+              'wip_control.nodes.controller:ControllerNode'),
+    GraphNode('baseline_controller', 'baseline_controller',
+              'wip_control.nodes.controller:ControllerNode'),
+    GraphNode('plant', 'plant', 'wip_control.nodes.plant:PlantNode'),
+)
+PARAMS_KEY_PREFIX = '/**/'  # a params-file key must match /<namespace>/<node>
+
+
+def nodes_for(controller: str) -> list[GraphNode]:
+    """The nodes of a run with ``controller`` (the baseline needs no reference model)."""
+    if controller not in CONTROLLERS:
+        raise ValueError(f'controller must be one of {CONTROLLERS}, got {controller!r}')
+    skip = {'baseline': {'reference_model', 'adaptive_controller'},
+            'adaptive': {'baseline_controller'}}[controller]
+    return [n for n in STACK_NODES if n.name not in skip]
+
+
+def params_file_document(cfg: StackConfig,
+                         extra: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
+    """:func:`wip_control.core.config.params_document` with keys that match nodes in any namespace.
+
+    rcl matches a params-file key against the node's fully qualified name: ``plant:`` only
+    reaches ``/plant``, so the stack (namespace ``/wip``) needs ``/**/plant:``. ``extra`` adds
+    node-level parameters per node (e.g. ``{'plant': {'autostart': False}}``).
+    """
+    doc = {}
+    for name, section in params_document(cfg).items():
+        params = dict(section['ros__parameters'])
+        params.update((extra or {}).get(name, {}))
+        doc[PARAMS_KEY_PREFIX + name] = {'ros__parameters': params}
+    return doc
+
+
+def write_params(cfg: StackConfig, path: Any,
+                 extra: dict[str, dict[str, Any]] | None = None) -> Any:
+    """Write :func:`params_file_document` as YAML and return the path."""
+    from pathlib import Path
+
+    import yaml
+    path = Path(path)
+    path.write_text(yaml.safe_dump(params_file_document(cfg, extra), sort_keys=False))
+    return path
+
+
+def plant_extra(autostart: bool, wait_for_nodes: list[str] | None = None) -> dict[str, Any]:
+    """Node-level parameters of the plant for a graph run (see ``wip_control.nodes.plant``)."""
+    plant: dict[str, Any] = {'autostart': autostart}
+    if wait_for_nodes:  # YAML [] would leave the parameter without a type
+        plant['wait_for_nodes'] = list(wait_for_nodes)
+    return {'plant': plant}
+
+
+def ros_arguments(name: str | None, params_file: str,
+                  namespace: str = DEFAULT_NAMESPACE) -> list[str]:
+    """``--ros-args`` of one node (``name``) or of a composed graph (``None``)."""
+    node = ['-r', f'__node:={name}'] if name is not None else []
+    return ['--ros-args', *node, '-r', f'__ns:={namespace}', '--params-file', str(params_file)]
+
+
+def command(executable: str, ros_args: list[str]) -> list[str]:
+    """Command line that runs ``executable`` (an entry of :data:`EXECUTABLES`) here."""
+    if executable not in EXECUTABLES:
+        raise ValueError(f'unknown executable {executable!r} (known: {", ".join(EXECUTABLES)})')
+    return [sys.executable, '-m', 'wip_control.tools.graph', executable, *ros_args]
+
+
+def _load(target: str) -> Callable[..., Any]:
+    module, attr = target.split(':')
+    return getattr(importlib.import_module(module), attr)
+
+
+def _composed_main(controller: str, argv: list[str]) -> int:
+    """All nodes of the graph in this process, one executor (see the module docstring)."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    from wip_control.ros import errors, spin
+    rclpy.init(args=argv)
+    nodes: list[Any] = []
+    try:
+        for spec in nodes_for(controller):
+            cls = _load(spec.factory)
+            if spec.name.endswith('_controller'):
+                nodes.append(cls(spec.name.split('_')[0]))
+            else:
+                nodes.append(cls())
+        plant = nodes[-1]
+        spin.run_nodes(nodes, until=lambda: plant.finished)
+        return plant.exit_code
+    except errors.StartupError as exc:
+        print(f'[composed] cannot start: {exc}', file=sys.stderr, flush=True)
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 0
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ('-h', '--help'):
+        print(__doc__)
+        return 0 if argv else 2
+    if argv[0] == '--composed':
+        if len(argv) < 2 or argv[1] not in CONTROLLERS:
+            print(f'usage: python -m wip_control.tools.graph --composed {"|".join(CONTROLLERS)} '
+                  '[--ros-args ...]', file=sys.stderr)
+            return 2
+        return _composed_main(argv[1], [sys.argv[0], *argv[2:]])
+    exe = argv[0]
+    if exe not in EXECUTABLES:
+        print(f'unknown executable {exe!r} (known: {", ".join(EXECUTABLES)})', file=sys.stderr)
+        return 2
+    sys.argv = [exe, *argv[1:]]
+    result = _load(EXECUTABLES[exe])()
+    return int(result or 0)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

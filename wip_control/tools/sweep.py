@@ -1,0 +1,608 @@
+"""``wip-sweep``: Monte-Carlo robustness of controller configurations (README "Beyond the paper").
+
+Each run draws the plant's masses and inertias (``M``, ``m``, ``I_w``, ``I_M``) independently and
+uniformly within ``+-spread`` of nominal and every disturbance phase uniformly in ``[0, 2 pi)``,
+from ``numpy.random.default_rng([seed, index])``: run ``index`` sees the same plant and the same
+disturbances under every configuration (common random numbers), and any run can be repeated
+from its recorded seed and index alone. The controllers keep their nominal design.
+
+A *configuration* is a controller setup: a parameters file (its controller sections:
+trajectory generator, reference model, adaptive or baseline controller) and which torque
+controller runs. The *scenario* (plant, initial state, disturbances, timing, command profile)
+comes from one scenario source for all configurations, so all face the same task. Built in:
+
+* ``stabilized``: ``config/default.yaml``, adaptive controller (the working stack);
+* ``paper``: ``config/paper.yaml``, adaptive controller (the paper-literal scheme);
+* ``baseline``: ``config/default.yaml`` with the model-based controller of Section VI
+  (10 % model error) driven by the same stabilised generator.
+
+Runs execute serially, on a local process pool (all cores by default), or on a Dask cluster
+(``--scheduler ADDRESS``; ``--local-cluster N`` starts a local one, for tests and benchmarks).
+Each run returns only its metrics, see :func:`run_metrics`. Outputs: a table on stdout and
+``sweep.json`` (settings, every run with its seed and draws, summary), ``sweep.md`` and
+``sweep.png`` (distributions) in ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import as_completed, ProcessPoolExecutor
+from dataclasses import dataclass, field, replace
+import json
+import math
+import os
+from pathlib import Path
+import sys
+import time
+from typing import Any
+
+import numpy as np
+
+from wip_control.core.closed_loop import run_sampled
+from wip_control.core.config import ConfigError, load_config, packaged_config, StackConfig
+from wip_control.core.metrics import settled_time
+
+PARAMETERS = ('M', 'm', 'I_w', 'I_M')
+DISTURBANCE_CHANNELS = ('d_v1', 'd_v2', 'd_v3', 'd_alpha')
+BACKENDS = ('serial', 'processes', 'dask')
+
+#: Tolerance bands of the settling times: |v - v_cmd| <= V_TOL (m/s), |omega - omega_cmd| <=
+#: W_TOL (rad/s): 20 % of the 0.5 m/s step and about 17 % of the 0.3 rad/s steps, above the
+#: disturbance-driven ripple of the nominal stabilised run (about 0.04 m/s).
+V_TOL = 0.1
+W_TOL = 0.05
+
+
+@dataclass(frozen=True)
+class Configuration:
+    """A controller configuration of the sweep.
+
+    Parameters
+    ----------
+    name : str
+        Label in the outputs.
+    config : str
+        Parameters file (a packaged name such as ``default.yaml`` or a path).
+    controller : str
+        ``'adaptive'`` or ``'baseline'``.
+    scenario : str
+        Scenario of ``config`` applied before the sweep's scenario ('' : none).
+    overrides : tuple of str
+        ``node.param=value`` overrides of the controller sections.
+    """
+
+    name: str
+    config: str
+    controller: str = 'adaptive'
+    scenario: str = ''
+    overrides: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.controller not in ('adaptive', 'baseline'):
+            raise ValueError(f"configuration {self.name!r}: controller must be 'adaptive' or "
+                             f"'baseline', got {self.controller!r}")
+
+    def load(self) -> StackConfig:
+        return load_config(_config_path(self.config), self.scenario or None, self.overrides)
+
+
+BUILT_IN: dict[str, Configuration] = {
+    'stabilized': Configuration('stabilized', 'default.yaml', 'adaptive'),
+    'paper': Configuration('paper', 'paper.yaml', 'adaptive'),
+    'baseline': Configuration('baseline', 'default.yaml', 'baseline'),
+    'paper_baseline': Configuration('paper_baseline', 'paper.yaml', 'baseline'),
+}
+DEFAULT_CONFIGURATIONS = ('stabilized', 'paper', 'baseline')
+
+
+def _config_path(name: str) -> Path:
+    path = Path(name)
+    if path.is_file():
+        return path
+    return packaged_config(name)
+
+
+@dataclass(frozen=True)
+class SweepSettings:
+    """What the sweep draws and runs.
+
+    Parameters
+    ----------
+    runs : int
+        Number of plants ``N`` (each run under every configuration).
+    spread : float
+        Relative half-width of the uniform draws of ``M, m, I_w, I_M`` (0.5: +-50 %).
+    seed : int
+        Base seed; run ``i`` uses ``default_rng([seed, i])``.
+    scenario_config : str
+        File of the scenario source (plant and command sections).
+    scenario : str
+        Scenario of ``scenario_config`` ('' : its node sections as they are).
+    duration : float
+        Run length, s (0: the scenario's).
+    random_phases : bool
+        Draw the disturbance phases (False: the scenario's phases).
+    scales : tuple of float
+        Instead of random draws: run ``i`` has all masses and inertias times ``scales[i]``
+        (``runs`` is then ``len(scales)``).
+    """
+
+    runs: int = 20
+    spread: float = 0.5
+    seed: int = 2013
+    scenario_config: str = 'default.yaml'
+    scenario: str = 'sequence_60s'
+    duration: float = 0.0
+    random_phases: bool = True
+    scales: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.runs, int) or self.runs < 1:
+            raise ValueError(f'runs must be an integer >= 1, got {self.runs!r}')
+        if not 0.0 <= self.spread < 1.0:
+            raise ValueError(f'spread must be in [0, 1), got {self.spread!r}')
+        if not math.isfinite(self.duration) or self.duration < 0.0:
+            raise ValueError(f'duration must be finite and >= 0, got {self.duration!r}')
+        if self.scales:
+            if any(not math.isfinite(k) or k <= 0.0 for k in self.scales):
+                raise ValueError(f'scales must be finite and > 0, got {self.scales!r}')
+            object.__setattr__(self, 'runs', len(self.scales))
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run: its index, seed, drawn factors and phases, the configuration to run."""
+
+    index: int
+    seed: int
+    configuration: str
+    controller: str
+    factors: dict[str, float]
+    phases: dict[str, float]
+    cfg: StackConfig = field(repr=False)
+
+
+def draw(settings: SweepSettings, index: int) -> tuple[dict[str, float], np.random.Generator]:
+    """Factors of run ``index`` and the generator positioned for its phase draws."""
+    rng = np.random.default_rng([settings.seed, index])
+    lo, hi = 1.0 - settings.spread, 1.0 + settings.spread
+    factors = {name: float(rng.uniform(lo, hi)) for name in PARAMETERS}
+    if settings.scales:
+        factors = {name: float(settings.scales[index]) for name in PARAMETERS}
+    return factors, rng
+
+
+def scenario_config(settings: SweepSettings) -> StackConfig:
+    """The scenario source, with the duration override applied."""
+    scen = load_config(_config_path(settings.scenario_config), settings.scenario or None)
+    if settings.duration > 0.0:
+        sim = replace(scen.plant.sim, duration=float(settings.duration))
+        scen = replace(scen, plant=replace(scen.plant, sim=sim))
+    return scen
+
+
+def build_specs(settings: SweepSettings,
+                configurations: Iterable[Configuration]) -> list[RunSpec]:
+    """Every (run, configuration) pair with its drawn plant and disturbance."""
+    scen = scenario_config(settings)
+    loaded = [(c, c.load()) for c in configurations]
+    specs = []
+    for i in range(settings.runs):
+        factors, rng = draw(settings, i)
+        nominal = scen.plant.vehicle
+        vehicle = replace(nominal, **{n: getattr(nominal, n) * factors[n] for n in PARAMETERS})
+        dist = scen.plant.disturbance
+        if settings.random_phases:
+            dist = dist.with_random_phases(rng)
+        phases = {ch: getattr(dist, ch).phase for ch in DISTURBANCE_CHANNELS}
+        plant = replace(scen.plant, vehicle=vehicle, disturbance=dist)
+        for conf, cfg in loaded:
+            run_cfg = replace(cfg, plant=plant, command=scen.command,
+                              scenario=f'{settings.scenario or "-"}#{i}')
+            specs.append(RunSpec(i, settings.seed, conf.name, conf.controller, factors, phases,
+                                 run_cfg))
+    return specs
+
+
+def _step_settling(t: np.ndarray, y: np.ndarray, cmd: np.ndarray, tol: float,
+                   fell: bool) -> list[float | None]:
+    """Settling time after every change of ``cmd``: first time after which ``|y - cmd| <= tol``
+    holds until the next change (None: never within the interval, or the run fell in it)."""
+    changes = np.flatnonzero(np.diff(cmd) != 0.0) + 1
+    out: list[float | None] = []
+    for j, start in enumerate(changes):
+        stop = changes[j + 1] if j + 1 < len(changes) else len(t)
+        if fell and stop == len(t):
+            out.append(None)
+            continue
+        ok = np.abs(y[start:stop] - cmd[start:stop]) <= tol
+        ts = settled_time(t[start:stop], ok)
+        out.append(None if ts is None else ts - float(t[start]))
+    return out
+
+
+def _rms(a: np.ndarray) -> float:
+    return float(math.sqrt(float(np.mean(a * a)))) if a.size else math.nan
+
+
+def _max_or_none(values: list[float | None]) -> float | None:
+    if not values:
+        return math.nan  # no step of that command in the run
+    if any(v is None for v in values):
+        return None
+    return float(max(values))  # type: ignore[type-var]
+
+
+def run_metrics(signals: dict[str, np.ndarray], fell: bool, duration: float) -> dict[str, Any]:
+    """Sweep metrics of one run (SI units).
+
+    ``v_rms``/``w_rms``: RMS of ``v - v_r`` (the generator's forward reference) and
+    ``omega - omega_d`` (the shaped yaw rate); ``*_cmd``: the same against the raw command;
+    ``v_settle``/``w_settle``: worst settling time over the command's steps (None if one never
+    settles); ``tilt_max`` (rad), ``torque_max`` (largest wheel torque, N*m), ``torque_tv``
+    (total variation of the wheel torques per second, mean of both wheels, N*m/s), largest
+    ``Theta_hat`` element and ``|W_hat|``.
+    """
+    t = signals['t']
+    v, omega = signals['v'], signals['omega']
+    cmd_v, cmd_w = signals['cmd_v'], signals['cmd_omega']
+    span = max(float(t[-1] - t[0]), 1e-9)
+    tau_l, tau_r = signals['tau_left'], signals['tau_right']
+    theta = np.vstack([signals[f'theta_hat_{i}'] for i in range(4)])
+    v_settle = _step_settling(t, v, cmd_v, V_TOL, fell)
+    w_settle = _step_settling(t, omega, cmd_w, W_TOL, fell)
+    return {
+        'fell': bool(fell),
+        't_end': float(t[-1]),
+        'completed': bool(not fell and t[-1] >= duration - 1e-9),
+        'v_rms': _rms(v - signals['v_r']),
+        'v_rms_cmd': _rms(v - cmd_v),
+        'w_rms': _rms(omega - signals['yaw_rate_d']),
+        'w_rms_cmd': _rms(omega - cmd_w),
+        'v_settle': _max_or_none(v_settle),
+        'w_settle': _max_or_none(w_settle),
+        'v_settle_steps': v_settle,
+        'w_settle_steps': w_settle,
+        'tilt_max': float(np.max(np.abs(signals['tilt']))),
+        'torque_max': float(max(np.max(np.abs(tau_l)), np.max(np.abs(tau_r)))),
+        'torque_tv': float((np.sum(np.abs(np.diff(tau_l))) + np.sum(np.abs(np.diff(tau_r))))
+                           / (2.0 * span)),
+        'theta_max': float(np.nanmax(theta)) if np.all(np.isfinite(theta)) else None,
+        'w_norm_max': float(np.max(signals['w_norm'])),
+    }
+
+
+def execute_run(spec: RunSpec) -> dict[str, Any]:
+    """Run one spec (top level: picklable for process pools and Dask workers)."""
+    t0 = time.perf_counter()
+    result = run_sampled(spec.cfg, spec.controller)
+    metrics = run_metrics(result.signals, result.fell, spec.cfg.plant.sim.duration)
+    return {'index': spec.index, 'seed': spec.seed, 'configuration': spec.configuration,
+            'controller': spec.controller, 'factors': spec.factors, 'phases': spec.phases,
+            'wall_time': time.perf_counter() - t0, **metrics}
+
+
+def _serial(specs: list[RunSpec]) -> Iterator[dict[str, Any]]:
+    for spec in specs:
+        yield execute_run(spec)
+
+
+def _processes(specs: list[RunSpec], workers: int) -> Iterator[dict[str, Any]]:
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        futures = [pool.submit(execute_run, s) for s in specs]
+        for fut in as_completed(futures):
+            yield fut.result()
+
+
+def _dask(specs: list[RunSpec], scheduler: str | None,
+          local_workers: int) -> Iterator[dict[str, Any]]:
+    from distributed import as_completed as dask_completed
+    from distributed import Client, LocalCluster
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(n_workers=local_workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+        client = Client(cluster)
+    else:
+        client = Client(scheduler)
+    try:
+        futures = client.map(execute_run, specs, pure=False)
+        for fut in dask_completed(futures):
+            yield fut.result()
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def execute(specs: list[RunSpec], backend: str = 'processes', workers: int | None = None,
+            scheduler: str | None = None,
+            progress: Callable[[int, int, dict[str, Any]], None] | None = None
+            ) -> list[dict[str, Any]]:
+    """Run every spec on ``backend``; results sorted by (index, configuration order).
+
+    ``workers``: process-pool size or the local Dask cluster's worker count (default: all
+    cores). ``scheduler``: address of an existing Dask scheduler (backend 'dask'; None starts a
+    local cluster, closed afterwards).
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f'backend must be one of {BACKENDS}, got {backend!r}')
+    n = workers or os.cpu_count() or 1
+    if backend == 'serial':
+        it = _serial(specs)
+    elif backend == 'processes':
+        it = _processes(specs, n)
+    else:
+        it = _dask(specs, scheduler, n)
+    results = []
+    for done, res in enumerate(it, 1):
+        results.append(res)
+        if progress is not None:
+            progress(done, len(specs), res)
+    order = {}
+    for s in specs:
+        order.setdefault(s.configuration, len(order))
+    results.sort(key=lambda r: (r['index'], order[r['configuration']]))
+    return results
+
+
+SUMMARY_METRICS = ('v_rms', 'v_rms_cmd', 'w_rms', 'w_rms_cmd', 'v_settle', 'w_settle',
+                   'tilt_max', 'torque_max', 'torque_tv', 'theta_max', 'w_norm_max')
+UNITS = {'v_rms': 'm/s', 'v_rms_cmd': 'm/s', 'w_rms': 'rad/s', 'w_rms_cmd': 'rad/s',
+         'v_settle': 's', 'w_settle': 's', 'tilt_max': 'rad', 'torque_max': 'N*m',
+         'torque_tv': 'N*m/s', 'theta_max': '1', 'w_norm_max': '1'}
+
+
+def summarize(results: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Per configuration: run count, success (no fall) and distributions over successful runs
+    (min, 5 %, median, mean, 95 %, max; ``unsettled``: successful runs with a step that never
+    settled)."""
+    out: dict[str, dict[str, Any]] = {}
+    for name in dict.fromkeys(r['configuration'] for r in results):
+        rows = [r for r in results if r['configuration'] == name]
+        ok = [r for r in rows if not r['fell']]
+        entry: dict[str, Any] = {'runs': len(rows), 'success': len(ok),
+                                 'success_rate': len(ok) / len(rows),
+                                 'fall_times': sorted(r['t_end'] for r in rows if r['fell'])}
+        for key in SUMMARY_METRICS:
+            vals = [r[key] for r in ok if r[key] is not None and math.isfinite(r[key])]
+            stats: dict[str, Any] = {'n': len(vals)}
+            if vals:
+                a = np.asarray(vals)
+                stats.update({'min': float(a.min()), 'p5': float(np.percentile(a, 5)),
+                              'median': float(np.median(a)), 'mean': float(a.mean()),
+                              'p95': float(np.percentile(a, 95)), 'max': float(a.max())})
+            if key in ('v_settle', 'w_settle'):
+                stats['unsettled'] = sum(1 for r in ok if r[key] is None)
+            entry[key] = stats
+        out[name] = entry
+    return out
+
+
+def _cell(stats: dict[str, Any], key: str = 'median') -> str:
+    if stats.get('n', 0) == 0:
+        return '-'
+    return f'{stats[key]:.3g}'
+
+
+TABLE_COLUMNS = ('v_rms', 'w_rms', 'v_rms_cmd', 'v_settle', 'w_settle', 'tilt_max',
+                 'torque_max', 'torque_tv')
+
+
+def table_rows(summary: dict[str, dict[str, Any]]) -> tuple[list[str], list[list[str]]]:
+    """Header and rows: success, then median [p95] of each column over successful runs."""
+    header = ['configuration', 'success'] + [f'{k} [{UNITS[k]}] median (p95)'
+                                             for k in TABLE_COLUMNS]
+    rows = []
+    for name, s in summary.items():
+        row = [name, f'{s["success"]}/{s["runs"]} ({100.0 * s["success_rate"]:.1f} %)']
+        for k in TABLE_COLUMNS:
+            st = s[k]
+            cell = '-' if st['n'] == 0 else f'{_cell(st)} ({_cell(st, "p95")})'
+            if st.get('unsettled'):
+                cell += f' {st["unsettled"]} unsettled'
+            row.append(cell)
+        rows.append(row)
+    return header, rows
+
+
+def format_text(summary: dict[str, dict[str, Any]]) -> str:
+    header, rows = table_rows(summary)
+    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(header)]
+    lines = ['  '.join(h.ljust(w) for h, w in zip(header, widths)),
+             '  '.join('-' * w for w in widths)]
+    lines += ['  '.join(c.ljust(w) for c, w in zip(r, widths)) for r in rows]
+    return '\n'.join(lines)
+
+
+RUN_COLUMNS = ('v_rms', 'w_rms', 'v_rms_cmd', 'w_rms_cmd', 'v_settle', 'w_settle', 'tilt_max',
+               'torque_max', 'torque_tv', 'theta_max', 'w_norm_max')
+
+
+def run_table(results: list[dict[str, Any]], settings: SweepSettings) -> list[str]:
+    """Markdown rows, one per run (used for small sweeps and the scaled-plant table)."""
+    def fmt(key: str, v: Any) -> str:
+        if v is None:
+            return 'unsettled' if key.endswith('_settle') else '-'
+        return '-' if isinstance(v, float) and math.isnan(v) else f'{v:.3g}'
+    plant = 'scale' if settings.scales else 'run'
+    header = ['configuration', plant, 'fell'] + [f'{k} [{UNITS[k]}]' for k in RUN_COLUMNS]
+    lines = ['| ' + ' | '.join(header) + ' |', '|' + '---|' * len(header)]
+    for r in sorted(results, key=lambda r: r['configuration']):
+        label = f'x{settings.scales[r["index"]]:g}' if settings.scales else str(r['index'])
+        fell = f'at {r["t_end"]:.2f} s' if r['fell'] else 'no'
+        lines.append('| ' + ' | '.join([r['configuration'], label, fell]
+                                       + [fmt(k, r[k]) for k in RUN_COLUMNS]) + ' |')
+    return lines
+
+
+def format_markdown(summary: dict[str, dict[str, Any]], settings: SweepSettings,
+                    command: str, results: list[dict[str, Any]] | None = None) -> str:
+    header, rows = table_rows(summary)
+    plants = (f'plants scaled x{", x".join(f"{k:g}" for k in settings.scales)}'
+              if settings.scales else
+              f'{settings.runs} plants, +-{100 * settings.spread:g} %, seed {settings.seed}')
+    lines = [f'# wip-sweep: {plants}',
+             '',
+             f'Scenario `{settings.scenario_config}` / `{settings.scenario or "-"}`'
+             + (f', {settings.duration:g} s' if settings.duration else '')
+             + ('; disturbance phases random' if settings.random_phases else '')
+             + f'. Command: `{command}`.',
+             '',
+             '| ' + ' | '.join(header) + ' |', '|' + '---|' * len(header)]
+    lines += ['| ' + ' | '.join(r) + ' |' for r in rows]
+    lines.append('')
+    for name, s in summary.items():
+        if s['fall_times']:
+            ft = s['fall_times']
+            lines.append(f'- `{name}`: {len(ft)} falls, at t = {min(ft):.2f} .. {max(ft):.2f} s '
+                         f'(median {float(np.median(ft)):.2f} s).')
+    if results is not None and (settings.scales or len(results) <= 12):
+        lines += ['', 'Every run (falls: metrics up to the fall):', ''] + run_table(results,
+                                                                                     settings)
+    return '\n'.join(lines) + '\n'
+
+
+def plot_summary(results: list[dict[str, Any]], path: Path, title: str) -> Path:
+    """Box plots of the distributions (successful runs) and the success rate, as PNG."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    names = list(dict.fromkeys(r['configuration'] for r in results))
+    keys = ('v_rms', 'w_rms', 'v_settle', 'w_settle', 'tilt_max', 'torque_max', 'torque_tv')
+    fig, axes = plt.subplots(2, 4, figsize=(16, 7.5))
+    ax = axes.ravel()
+    rates = [np.mean([not r['fell'] for r in results if r['configuration'] == n]) for n in names]
+    ax[0].bar(names, [100.0 * x for x in rates], color='tab:green')
+    ax[0].set_ylim(0, 105)
+    ax[0].set_title('success (no fall) [%]')
+    for a, key in zip(ax[1:], keys):
+        data, labels = [], []
+        for n in names:
+            vals = [r[key] for r in results if r['configuration'] == n and not r['fell']
+                    and r[key] is not None]
+            if vals:
+                data.append(vals)
+                labels.append(n)
+        if data:
+            a.boxplot(data, tick_labels=labels, showfliers=True)
+        a.set_title(f'{key} [{UNITS[key]}]')
+    for a in ax:
+        a.tick_params(axis='x', labelrotation=20)
+    fig.suptitle(title)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def parse_configuration(text: str) -> Configuration:
+    """``NAME`` (built in) or ``NAME=CONFIG[,CONTROLLER[,SCENARIO]]``."""
+    if '=' not in text:
+        if text not in BUILT_IN:
+            raise ConfigError(f'unknown configuration {text!r} (built in: '
+                              f'{", ".join(BUILT_IN)}; or NAME=CONFIG[,CONTROLLER[,SCENARIO]])')
+        return BUILT_IN[text]
+    name, rest = text.split('=', 1)
+    parts = rest.split(',')
+    if not name or not parts[0] or len(parts) > 3:
+        raise ConfigError(f'configuration {text!r}: expected NAME=CONFIG[,CONTROLLER[,SCENARIO]]')
+    try:
+        return Configuration(name, parts[0], parts[1] if len(parts) > 1 else 'adaptive',
+                             parts[2] if len(parts) > 2 else '')
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from exc
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(prog='wip-sweep', description=__doc__.splitlines()[0])
+    ap.add_argument('-n', '--runs', type=int, default=SweepSettings.runs,
+                    help='number of plants N (each run under every configuration)')
+    ap.add_argument('--spread', type=float, default=50.0,
+                    help='+-P %% range of M, m, I_w, I_M (default 50)')
+    ap.add_argument('--seed', type=int, default=SweepSettings.seed)
+    ap.add_argument('--configuration', dest='configurations', action='append', default=None,
+                    metavar='NAME[=CONFIG[,CONTROLLER[,SCENARIO]]]',
+                    help=f'repeatable; default {", ".join(DEFAULT_CONFIGURATIONS)} '
+                         f'(built in: {", ".join(BUILT_IN)})')
+    ap.add_argument('--scenario-config', default=SweepSettings.scenario_config,
+                    help='file giving the plant and the command (default: default.yaml)')
+    ap.add_argument('--scenario', default=SweepSettings.scenario,
+                    help="scenario of that file (default sequence_60s; '' for none)")
+    ap.add_argument('--duration', type=float, default=0.0,
+                    help="run length, s (default: the scenario's)")
+    ap.add_argument('--fixed-phases', action='store_true',
+                    help="keep the scenario's disturbance phases")
+    ap.add_argument('--scales', default='', metavar='K1,K2,...',
+                    help='deterministic plants instead of draws: all masses and inertias '
+                         'times each factor (with --fixed-phases: the scenario as is)')
+    ap.add_argument('--backend', choices=BACKENDS, default='processes')
+    ap.add_argument('--workers', type=int, default=None,
+                    help='process-pool size / local Dask workers (default: all cores)')
+    ap.add_argument('--scheduler', default=None, metavar='ADDRESS',
+                    help='run on this Dask scheduler (implies --backend dask)')
+    ap.add_argument('--local-cluster', action='store_true',
+                    help='start a local Dask cluster (implies --backend dask)')
+    ap.add_argument('--out', type=Path, default=None,
+                    help='directory for sweep.json, sweep.md, sweep.png '
+                         '(default runs/sweep_<UTC time>)')
+    ap.add_argument('--quiet', action='store_true', help='no progress lines')
+    return ap.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    command = 'wip-sweep ' + ' '.join(sys.argv[1:] if argv is None else argv)
+    try:
+        scales = tuple(float(k) for k in args.scales.split(',') if k.strip())
+        settings = SweepSettings(runs=args.runs, spread=args.spread / 100.0, seed=args.seed,
+                                 scenario_config=args.scenario_config, scenario=args.scenario,
+                                 duration=args.duration, random_phases=not args.fixed_phases,
+                                 scales=scales)
+        confs = [parse_configuration(c) for c in (args.configurations
+                                                  or DEFAULT_CONFIGURATIONS)]
+        if len({c.name for c in confs}) != len(confs):
+            raise ConfigError('configuration names must be unique')
+        specs = build_specs(settings, confs)
+    except (ConfigError, ValueError) as exc:
+        print(f'wip-sweep: {exc}', file=sys.stderr)
+        return 2
+    backend = 'dask' if (args.scheduler or args.local_cluster) else args.backend
+    workers = args.workers or os.cpu_count() or 1
+    where = {'serial': '1 process', 'processes': f'{workers} processes',
+             'dask': args.scheduler or f'local Dask cluster, {workers} workers'}[backend]
+    print(f'wip-sweep: {len(specs)} runs ({settings.runs} plants x {len(confs)} '
+          f'configurations), +-{args.spread:g} %, seed {settings.seed}, on {where}', flush=True)
+
+    def progress(done: int, total: int, r: dict[str, Any]) -> None:
+        if not args.quiet:
+            state = f'FELL at {r["t_end"]:.2f} s' if r['fell'] else 'ok'
+            print(f'  [{done}/{total}] run {r["index"]} {r["configuration"]}: {state}, v_rms '
+                  f'{r["v_rms"]:.4f}, {r["wall_time"]:.1f} s', flush=True)
+
+    t0 = time.perf_counter()
+    results = execute(specs, backend, workers, args.scheduler, progress)
+    wall = time.perf_counter() - t0
+    summary = summarize(results)
+    print(format_text(summary))
+    sim_time = sum(r['t_end'] for r in results)
+    print(f'wall {wall:.1f} s: {len(results) / wall:.3f} runs/s, '
+          f'{sim_time / wall:.1f} s of simulation per s')
+    out = args.out or Path('runs') / time.strftime('sweep_%Y%m%dT%H%M%SZ', time.gmtime())
+    out.mkdir(parents=True, exist_ok=True)
+    doc = {'command': command, 'settings': settings.__dict__,
+           'configurations': [c.__dict__ | {'overrides': list(c.overrides)} for c in confs],
+           'backend': backend, 'workers': workers, 'wall_time': wall,
+           'runs_per_second': len(results) / wall, 'summary': summary, 'runs': results}
+    (out / 'sweep.json').write_text(json.dumps(doc, indent=1, sort_keys=False) + '\n')
+    (out / 'sweep.md').write_text(format_markdown(summary, settings, command, results))
+    plot_summary(results, out / 'sweep.png',
+                 f'wip-sweep: N={settings.runs}, +-{args.spread:g} %, seed {settings.seed}')
+    print(f'wrote {out / "sweep.json"}, {out / "sweep.md"}, {out / "sweep.png"}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
