@@ -16,6 +16,8 @@ from dataclasses import dataclass
 import math
 from typing import NamedTuple
 
+from wip_sim.model import OMEGA, S, TILT, TILT_RATE, V, YAW
+
 
 @dataclass(frozen=True)
 class Geometry:
@@ -83,9 +85,9 @@ class BodyState(NamedTuple):
 def measure(x: list[float] | tuple[float, ...], tau_l: float, tau_r: float,
             g: Geometry) -> Measurement:
     """The measurement of plant state ``x = [yaw, s, alpha, omega, v, alpha_dot, ...]``."""
-    pl, pr = wheel_from_body(x[0], x[1], g)
-    wl, wr = wheel_from_body(x[3], x[4], g)
-    return Measurement(pl, pr, wl, wr, x[2], x[5], tau_l, tau_r)
+    pl, pr = wheel_from_body(x[YAW], x[S], g)
+    wl, wr = wheel_from_body(x[OMEGA], x[V], g)
+    return Measurement(pl, pr, wl, wr, x[TILT], x[TILT_RATE], tau_l, tau_r)
 
 
 def body_state(m: Measurement, g: Geometry) -> BodyState:

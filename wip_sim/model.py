@@ -213,11 +213,11 @@ def state_derivative(x: tuple[float, ...] | list[float] | np.ndarray, tau1: floa
     Positions ``px, py`` (m) follow the platform kinematics ``px_dot = v cos(yaw)``,
     ``py_dot = v sin(yaw)`` (eq 14 with ``Phi``).
     """
-    yaw = x[0]
-    alpha = x[2]
-    omega = x[3]
-    v = x[4]
-    alpha_dot = x[5]
+    yaw = x[YAW]
+    alpha = x[TILT]
+    omega = x[OMEGA]
+    v = x[V]
+    alpha_dot = x[TILT_RATE]
     omega_dot, v_dot, alpha_ddot = accelerations(alpha, omega, v, alpha_dot, tau1, tau2, fd, p)
     return [omega, v, alpha_dot, omega_dot, v_dot, alpha_ddot,
             v * math.cos(yaw), v * math.sin(yaw)]
@@ -228,9 +228,9 @@ def energy(x: tuple[float, ...] | list[float] | np.ndarray, p: VehicleParams) ->
 
     With no input and no disturbance it is conserved (Property 2 gives ``dE/dt = 0``).
     """
-    alpha = x[2]
+    alpha = x[TILT]
     c = coefficients(alpha, 0.0, 0.0, p)
-    omega, v, ad = x[3], x[4], x[5]
+    omega, v, ad = x[OMEGA], x[V], x[TILT_RATE]
     kinetic = 0.5 * (c.d11 * omega * omega + c.d22 * v * v + 2.0 * c.d23 * v * ad
                      + c.d33 * ad * ad)
     return kinetic + p.M * p.g * p.L * math.cos(alpha)

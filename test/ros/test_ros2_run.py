@@ -26,13 +26,11 @@ PY = f'python{sys.version_info.major}.{sys.version_info.minor}'
 
 
 def setup_executables() -> set[str]:
-    """``ROS_EXECUTABLES`` of setup.py (read, not imported: importing runs setup())."""
-    import ast
-    tree = ast.parse((REPO / 'setup.py').read_text())
-    for node in tree.body:
-        if isinstance(node, ast.Assign) and node.targets[0].id == 'ROS_EXECUTABLES':
-            return set(ast.literal_eval(node.value))
-    raise AssertionError('ROS_EXECUTABLES not found in setup.py')
+    """``ROS_EXECUTABLES`` as setup.py reads it: the data file, by ``runpy`` (no import)."""
+    import runpy
+    assert "'executables.py'" in (REPO / 'setup.py').read_text()  # setup.py reads this file
+    return set(runpy.run_path(str(REPO / 'wip_control' / 'tools' / 'executables.py'))
+               ['ROS_EXECUTABLES'])
 
 
 @pytest.fixture(scope='module')
@@ -86,6 +84,7 @@ def ros2_run_path(prefix: Path, exe: str, monkeypatch) -> Path:
 
 
 def check_install(prefix: Path, site: Path, processes, ros_env, tmp_path, monkeypatch) -> None:
+    # every executable of the one table is installed where ros2 run looks for it
     assert sorted(p.name for p in (prefix / 'lib' / 'wip_control').iterdir()
                   if p.name in setup_executables()) == sorted(setup_executables())
     assert set(graph.EXECUTABLES) == setup_executables()

@@ -125,6 +125,8 @@ def switch(z: float, mode: str, eps: float) -> float:
 
 
 # Controller state vector: Theta_hat (4) then eta_l (2).
+THETA = slice(0, 4)
+ETA_L = slice(4, 6)
 STATE_SIZE = 6
 
 
@@ -259,7 +261,7 @@ class AdaptiveController:
                 raise ValueError(f'time went backwards: {t} < {self._t_prev}')
             self.state = self.state + dt * self._dot_prev
             if math.isfinite(self.params.theta_max):
-                self.state[:4] = np.minimum(self.state[:4], self.params.theta_max)
+                self.state[THETA] = np.minimum(self.state[THETA], self.params.theta_max)
         out = control_law(self.state, xi, xi_dot, ref, self.params)
         if dt > 0.0:
             self.w_bar = (out.z - self._z_prev) / dt + np.asarray(self.params.gamma_z) * out.z

@@ -56,7 +56,7 @@ from scipy.linalg import solve_continuous_are
 from wip_control.core import adaptive as adaptive_core
 from wip_control.core.baseline import BaselineController
 from wip_control.core.config import load_config, packaged_config, StackConfig
-from wip_control.core.honn import AGICT, DesiredForward, STABILIZED_STATE
+from wip_control.core.honn import AGICT, DesiredForward, STABILIZED_STATE, W_START
 from wip_control.core.reference_model import LQRParams, LQRReferenceModel
 from wip_sim.disturbances import NO_DISTURBANCE
 from wip_sim.integrate import plant_step
@@ -479,6 +479,6 @@ def generator_history(cfg: StackConfig, times: tuple[float, ...],
         o = ctrl.step(t, meas, ref.step(ts) if controller == 'adaptive' else ts)
         if t >= wanted[0] - 0.5 * p.sim.control_period:
             theta = np.array([o.theta_hat_0, o.theta_hat_1, o.theta_hat_2, o.theta_hat_3])
-            out[wanted.pop(0)] = (traj.agict.state[4:4 + l].copy(), theta)
+            out[wanted.pop(0)] = (traj.agict.state[W_START:W_START + l].copy(), theta)
         sim.step(o.tau_left, o.tau_right)
     return out

@@ -310,7 +310,9 @@ class AGICTOutput(NamedTuple):
     state_dot: np.ndarray
 
 
-# Generator state: [varphi_1, varphi_2, phi_1r, phi_2r, W_hat (l)] (+ [a_r] when jerk limited).
+# Generator state: [varphi_1, varphi_2, phi_1r, phi_2r, W_hat (l)] (+ [a_r] when jerk limited):
+# varphi = (zeta3d, zeta3d_dot), phi_r = (x_r, v_r) the forward reference model.
+TILT_D, TILT_RATE_D, X_R, V_R, W_START = range(5)
 def initial_state(p: AGICTParams, s0: float, v0: float, tilt0: float = 0.0,
                   tilt_rate0: float = 0.0) -> np.ndarray:
     """Initial generator state: tilt reference at ``tilt0``, forward reference model at the
@@ -360,8 +362,8 @@ class AGICT:
         p = self.params
         if p.law == 'stabilized':
             return self._stabilized(state, desired, s, v, tilt, tilt_rate)
-        tilt_d, tilt_rate_d, x_r, v_r = state[0], state[1], state[2], state[3]
-        W = state[4:]
+        tilt_d, tilt_rate_d, x_r, v_r = state[TILT_D], state[TILT_RATE_D], state[X_R], state[V_R]
+        W = state[W_START:]
         zin = np.array([desired.x_d, desired.v_d, s, v, tilt_d, tilt_rate_d])
         S = self.basis(zin)
         honn = float(W @ S)
@@ -387,7 +389,7 @@ class AGICT:
         """``(a_r, j_r)``: acceleration (m/s^2) and jerk (m/s^3) of the forward reference
         (eq 70, whose jerk is taken as 0, or the jerk-limited tracker)."""
         p = self.params
-        x_r, v_r = state[2], state[3]
+        x_r, v_r = state[X_R], state[V_R]
         if not p.jerk_limited:
             return (-p.k1 * (x_r - desired.x_d) - p.k2 * (v_r - desired.v_d) + desired.a_d,
                     0.0)
@@ -406,16 +408,17 @@ class AGICT:
         alpha_r = p.accel_to_tilt * a_r
         alpha_r_dot = p.accel_to_tilt * j_r
         beta = p.flat_length
-        e_s = min(max(s - state[2] + beta * alpha_r, -p.x_err_limit), p.x_err_limit)
-        return np.array([e_s, v - state[3] + beta * alpha_r_dot, state[0] - alpha_r,
-                         state[1] - alpha_r_dot, tilt - alpha_r, tilt_rate - alpha_r_dot])
+        e_s = min(max(s - state[X_R] + beta * alpha_r, -p.x_err_limit), p.x_err_limit)
+        return np.array([e_s, v - state[V_R] + beta * alpha_r_dot, state[TILT_D] - alpha_r,
+                         state[TILT_RATE_D] - alpha_r_dot, tilt - alpha_r,
+                         tilt_rate - alpha_r_dot])
 
     def _stabilized(self, state: np.ndarray, desired: DesiredForward, s: float, v: float,
                     tilt: float, tilt_rate: float) -> AGICTOutput:
         """The stabilized law (module docstring): linear term + bounded HONN, limits."""
         p = self.params
-        tilt_d, tilt_rate_d, x_r, v_r = state[0], state[1], state[2], state[3]
-        W = state[4:4 + p.neurons]
+        tilt_d, tilt_rate_d, x_r, v_r = state[TILT_D], state[TILT_RATE_D], state[X_R], state[V_R]
+        W = state[W_START:W_START + p.neurons]
         S = self.basis(np.array([desired.x_d, desired.v_d, s, v, tilt_d, tilt_rate_d]))
         honn = min(max(float(W @ S), -p.honn_limit), p.honn_limit)
         a_r, j_r = self.forward_reference(state, desired)

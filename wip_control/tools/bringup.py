@@ -478,7 +478,8 @@ class _Run:
         if plant.proc.returncode != 0:
             raise BringupError(self._describe_death(self.plant_proc))
         # The plant ended after the torque of its last state: take what is still in flight.
-        cstate_c = self.collector.codecs.ArrayCodec(CONTROLLER_STATE_LAYOUT)
+        from wip_control.ros import codecs, errors
+        cstate_c = codecs.ArrayCodec(CONTROLLER_STATE_LAYOUT)
         last_ns = self.cfg.plant.sim.steps * self.cfg.plant.sim.period_ns
         lockstep = self.cfg.plant.sim.pacing == 'lockstep'
         deadline = time.monotonic() + (DRAIN_TIMEOUT if lockstep else 0.5)
@@ -486,9 +487,9 @@ class _Run:
         def have_last() -> bool:
             for buf in reversed(collector.raw[CONTROLLER_STATE][-10:]):
                 try:
-                    if self.collector.codecs.stamp_ns_of(cstate_c.decode(buf, False)) >= last_ns:
+                    if codecs.stamp_ns_of(cstate_c.decode(buf, False)) >= last_ns:
                         return True
-                except self.collector.errors.InputError:
+                except errors.InputError:
                     continue
             return False
 
