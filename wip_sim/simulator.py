@@ -10,10 +10,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
+from wip_sim.actuator import DriveParams, MotorDrive
 from wip_sim.disturbances import DisturbanceParams
 from wip_sim.integrate import plant_step
 from wip_sim.kinematics import generalized_from_wheel_torques, Geometry, measure, Measurement
-from wip_sim.model import STATE_SIZE, VehicleParams
+from wip_sim.model import STATE_SIZE, TILT, VehicleParams
 
 PACING = ('lockstep', 'realtime')
 
@@ -118,15 +119,20 @@ class Simulator:
     """The WIP plant with held wheel torques; owner of simulation time."""
 
     def __init__(self, vehicle: VehicleParams, disturbance: DisturbanceParams,
-                 initial: InitialState, sim: SimParams) -> None:
+                 initial: InitialState, sim: SimParams,
+                 drive: DriveParams | None = None) -> None:
         self.vehicle = vehicle
         self.disturbance = disturbance
         self.sim = sim
         self.geometry = Geometry(R=vehicle.R, d=vehicle.d)
+        self.drive = MotorDrive(drive or DriveParams())
         self.state = initial.vector()
-        assert len(self.state) == STATE_SIZE
+        if len(self.state) != STATE_SIZE:
+            raise ValueError(f'initial state has {len(self.state)} elements, expected '
+                             f'{STATE_SIZE}')
         self.step_index = 0
         self.applied = (0.0, 0.0)  # wheel torques applied over the last period, N*m
+        self.failure: str | None = None  # why the model cannot go on (it counts as a fall)
 
     @property
     def t_ns(self) -> int:
@@ -138,18 +144,49 @@ class Simulator:
 
     @property
     def fallen(self) -> bool:
-        return abs(self.state[2]) > self.sim.fall_tilt
+        """The run is over: the tilt passed ``fall_tilt``, or the state is not finite (a NaN
+        tilt compares false with any limit, so the test is written to catch it)."""
+        return self.failure is not None or not abs(self.state[TILT]) <= self.sim.fall_tilt
+
+    @property
+    def fall_reason(self) -> str:
+        """Why :attr:`fallen` holds ('' while it does not)."""
+        if self.failure is not None:
+            return self.failure
+        tilt = self.state[TILT]
+        if not math.isfinite(tilt):
+            return f'non-finite tilt {tilt}'
+        if abs(tilt) > self.sim.fall_tilt:
+            return f'|tilt| = {abs(tilt):.3f} > fall_tilt = {self.sim.fall_tilt} rad'
+        return ''
 
     def measurement(self) -> Measurement:
         """Joint measurement of the current state (what ``joint_states`` carries)."""
         return measure(self.state, self.applied[0], self.applied[1], self.geometry)
 
-    def step(self, tau_l: float, tau_r: float) -> None:
-        """Hold the wheel torques (N*m) over one control period and advance."""
-        tau1, tau2 = generalized_from_wheel_torques(tau_l, tau_r, self.geometry)
+    def step(self, tau_l: float, tau_r: float, command_age_ns: int | None = 0) -> None:
+        """Hold the wheel torques (N*m) over one control period and advance.
+
+        The command goes through the motor drives first (:class:`wip_sim.actuator.MotorDrive`:
+        torque limit, non-finite refusal and, for ``command_age_ns`` > the drive's timeout,
+        the watchdog; None: no command received yet). No input raises: a model that cannot
+        be integrated (or a state that is not finite) ends the run as a fall with its reason
+        in :attr:`fall_reason`; a fallen simulator no longer moves.
+        """
+        out = self.drive.watchdog(tau_l, tau_r, command_age_ns)
+        tau1, tau2 = generalized_from_wheel_torques(out.tau_l, out.tau_r, self.geometry)
         t0 = self.t
         dt = ns_to_s(self.t_ns + self.sim.period_ns) - t0
-        self.state = plant_step(self.state, tau1, tau2, t0, dt, self.sim.substeps,
-                                self.vehicle, self.disturbance)
-        self.applied = (tau_l, tau_r)
+        if self.failure is None:
+            try:
+                state = plant_step(self.state, tau1, tau2, t0, dt, self.sim.substeps,
+                                   self.vehicle, self.disturbance)
+            except (ArithmeticError, ValueError) as exc:  # math domain error, overflow
+                self.failure = f'the model could not be integrated at t = {t0:.4f} s: {exc}'
+            else:
+                if all(map(math.isfinite, state)):
+                    self.state = state
+                else:
+                    self.failure = f'non-finite state at t = {t0 + dt:.4f} s'
+        self.applied = (out.tau_l, out.tau_r)
         self.step_index += 1

@@ -11,6 +11,8 @@ import pytest
 
 from wip_control.tools.processes import (
     allocate_domain_id,
+    bound_udp_ports,
+    domain_in_use,
     ProcessGroup,
     ros_environment,
     start,
@@ -77,14 +79,19 @@ def test_child_with_ros_environment_does_not_re_exec():
     assert out == env['LD_LIBRARY_PATH']
 
 
+def never(domain_id: int) -> bool:
+    return False
+
+
 def test_domain_ids_are_exclusive_until_released(tmp_path):
-    leases = [allocate_domain_id(lock_dir=tmp_path, first=1, last=3) for _ in range(3)]
+    leases = [allocate_domain_id(lock_dir=tmp_path, first=1, last=3, probe=never)
+              for _ in range(3)]
     assert sorted(lease.domain_id for lease in leases) == [1, 2, 3]
-    with pytest.raises(RuntimeError, match='all ROS domain ids 1..3 are in use'):
-        allocate_domain_id(lock_dir=tmp_path, first=1, last=3)
+    with pytest.raises(RuntimeError, match='all ROS domain ids 1..3 are held'):
+        allocate_domain_id(lock_dir=tmp_path, first=1, last=3, probe=never)
     freed = leases[1].domain_id
     leases[1].release()
-    with allocate_domain_id(lock_dir=tmp_path, first=1, last=3) as again:
+    with allocate_domain_id(lock_dir=tmp_path, first=1, last=3, probe=never) as again:
         assert again.domain_id == freed
     for lease in leases:
         lease.release()
@@ -93,11 +100,11 @@ def test_domain_ids_are_exclusive_until_released(tmp_path):
 def test_domain_lease_is_held_against_other_processes(tmp_path):
     # Another process cannot take an id this process holds (fcntl locks are per process).
     code = ('import sys; from wip_control.tools.processes import allocate_domain_id as a\n'
-            'l = a(lock_dir=sys.argv[1], first=5, last=6); print(l.domain_id)')
-    with allocate_domain_id(lock_dir=tmp_path, first=5, last=6) as mine:
+            'l = a(lock_dir=sys.argv[1], first=215, last=216); print(l.domain_id)')
+    with allocate_domain_id(lock_dir=tmp_path, first=215, last=216) as mine:
         other = subprocess.run([sys.executable, '-c', code, str(tmp_path)], capture_output=True,
                                text=True, timeout=60, check=True).stdout.strip()
-        assert int(other) == 11 - mine.domain_id
+        assert int(other) == 431 - mine.domain_id
 
 
 def test_process_group_stops_everything_and_keeps_output(tmp_path):
@@ -142,3 +149,36 @@ def test_children_die_with_their_parent(tmp_path):
     start_time = time.monotonic()
     wait_for(gone, 30, f'child {child_pid} to exit after its parent was killed')
     assert time.monotonic() - start_time < 30
+
+
+def rtps_port(domain_id: int, participant: int = 0) -> int:
+    """Metatraffic unicast port of a participant (RTPS: PB + DG d + d1 + PG p)."""
+    return 7400 + 250 * domain_id + 10 + 2 * participant
+
+
+def test_a_domain_with_a_bound_rtps_port_is_in_use_and_skipped(tmp_path):
+    """A live graph that took no lease: its participant's UDP port is what the probe sees."""
+    import socket
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        sock.bind(('127.0.0.1', rtps_port(220, participant=3)))
+        assert domain_in_use(220)
+        assert not domain_in_use(221) and not domain_in_use(219)
+        with pytest.raises(RuntimeError, match='live participants'):
+            allocate_domain_id(lock_dir=tmp_path, first=220, last=220)
+        with allocate_domain_id(lock_dir=tmp_path, first=220, last=221) as lease:
+            assert lease.domain_id == 221
+    finally:
+        sock.close()
+    assert not domain_in_use(220)
+
+
+def test_bound_udp_ports_reads_the_kernel_tables(tmp_path):
+    table = tmp_path / 'udp'
+    table.write_text(
+        '  sl  local_address rem_address   st tx_queue rx_queue tr tm->when retrnsmt   uid\n'
+        '   1: 0100007F:F3CA 00000000:0000 07 00000000:00000000 00:00000000 00000000     0\n'
+        '   2: 00000000:1CE8 00000000:0000 07 00000000:00000000 00:00000000 00000000     0\n')
+    assert bound_udp_ports([str(table), str(tmp_path / 'missing')]) == {0xF3CA, 0x1CE8}
+    assert domain_in_use(0, {0x1CE8})  # 7400: domain 0's discovery multicast port
+    assert not domain_in_use(1, {0x1CE8})

@@ -12,6 +12,12 @@ reference model use. With shaping enabled it is a first-order lag with rate limi
 integrate ``v_d`` and ``omega_d``. With shaping disabled (the paper) the command is used as is.
 A stale command (older than the timeout) is replaced by zero and ramped down with
 ``stale_accel`` even when shaping is disabled.
+
+Before shaping, :class:`CommandLimiter` bounds what any ``cmd_vel`` publisher can ask for, as
+diff_drive_controller's speed limiter does, in every configuration: ``|v| <= v_max``,
+``|omega| <= omega_max`` always, and the rate of change of the command by ``accel_max`` and
+``yaw_accel_max`` when shaping is disabled (with shaping enabled the shaper's own acceleration
+limits bound the desired motion). Every clamped command is counted.
 """
 
 from __future__ import annotations
@@ -117,6 +123,74 @@ class ShapingParams:
             raise ValueError(f'shaping.yaw0 must be a finite number, got {self.yaw0!r}')
 
 
+@dataclass(frozen=True)
+class CommandLimits:
+    """Bounds on the command any ``cmd_vel`` publisher can give (the speed limiter).
+
+    Parameters
+    ----------
+    v_max : float
+        Largest forward velocity command magnitude, m/s.
+    omega_max : float
+        Largest yaw-rate command magnitude, rad/s.
+    accel_max : float
+        Largest rate of change of the forward velocity command, m/s^2 (shaping disabled).
+    yaw_accel_max : float
+        Largest rate of change of the yaw-rate command, rad/s^2 (shaping disabled).
+    """
+
+    v_max: float = 1.0
+    omega_max: float = 1.0
+    accel_max: float = 0.5
+    yaw_accel_max: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ('v_max', 'omega_max', 'accel_max', 'yaw_accel_max'):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or isinstance(v, bool) or \
+                    not math.isfinite(v) or v <= 0.0:
+                raise ValueError(f'limits.{name} must be finite and > 0, got {v!r}')
+
+
+class LimitedCommand(NamedTuple):
+    v: float       # m/s
+    omega: float   # rad/s
+    clamped: bool  # the command was changed
+
+
+def _clip(value: float, bound: float) -> float:
+    return bound if value > bound else (-bound if value < -bound else value)
+
+
+class CommandLimiter:
+    """Velocity clamps and (optionally) acceleration limits on the raw command, counted.
+
+    The first command (after clamping) is taken as it is: there is no previous one to ramp
+    from, as :class:`CommandShaper` starts at the first command too.
+    """
+
+    def __init__(self, limits: CommandLimits, rate_limited: bool) -> None:
+        self.limits = limits
+        self.rate_limited = rate_limited
+        self.clamped_count = 0
+        self._prev: tuple[float, float, float] | None = None  # t, v, omega
+
+    def apply(self, t: float, v: float, omega: float) -> LimitedCommand:
+        """The command at time ``t`` (s) that the stack may follow."""
+        lim = self.limits
+        out_v, out_w = _clip(v, lim.v_max), _clip(omega, lim.omega_max)
+        if self.rate_limited and self._prev is not None:
+            t0, v0, w0 = self._prev
+            dt = max(t - t0, 0.0)
+            out_v = v0 + _clip(out_v - v0, lim.accel_max * dt)
+            out_w = w0 + _clip(out_w - w0, lim.yaw_accel_max * dt)
+        self._prev = (t, out_v, out_w)
+        clamped = out_v != v or out_w != omega
+        if clamped:
+            self.clamped_count += 1
+        return LimitedCommand(out_v, out_w, clamped)
+
+
 class DesiredMotion(NamedTuple):
     """Desired yaw and forward motion at one instant."""
 
@@ -129,6 +203,7 @@ class DesiredMotion(NamedTuple):
 
 
 # Shaper state: [v_d, omega_d, x_d, yaw_d].
+V_D, OMEGA_D, X_D, YAW_D = range(4)
 STATE_SIZE = 4
 
 
@@ -145,7 +220,7 @@ def shaper_law(state: np.ndarray | list[float], v_cmd: float, omega_cmd: float, 
     the state's velocity entries are not used (their derivative drives them to the command
     instantly in :meth:`CommandShaper.step`).
     """
-    v_d, w_d, x_d, yaw_d = state[0], state[1], state[2], state[3]
+    v_d, w_d, x_d, yaw_d = state[V_D], state[OMEGA_D], state[X_D], state[YAW_D]
     if stale:
         v_cmd = 0.0
         omega_cmd = 0.0
@@ -184,8 +259,8 @@ class CommandShaper:
         out, dot = shaper_law(self.state, v_cmd, omega_cmd, stale, self.params)
         if not (self.params.enabled or stale):
             # Unshaped: the held velocities are the command (start point of a stale ramp).
-            self.state[0] = out.v_d
-            self.state[1] = out.yaw_rate_d
+            self.state[V_D] = out.v_d
+            self.state[OMEGA_D] = out.yaw_rate_d
         self._t_prev = t
         self._dot_prev = dot
         return out

@@ -25,7 +25,7 @@ import yaml
 
 from wip_control.core.adaptive import AdaptiveParams
 from wip_control.core.baseline import BaselineParams
-from wip_control.core.commands import CommandProfile, ShapingParams
+from wip_control.core.commands import CommandLimits, CommandProfile, ShapingParams
 from wip_control.core.honn import AGICTParams
 from wip_control.core.reference_model import LQRParams
 from wip_control.core.safety import SafetyParams
@@ -78,6 +78,7 @@ class TrajectoryConfig:
 
     agict: AGICTParams = field(default_factory=AGICTParams)
     shaping: ShapingParams = field(default_factory=ShapingParams)
+    limits: CommandLimits = field(default_factory=CommandLimits)
     geometry: Geometry = field(default_factory=Geometry)
     cmd_timeout: float = 0.5
 

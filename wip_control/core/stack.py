@@ -20,7 +20,7 @@ import numpy as np
 
 from wip_control.core.adaptive import AdaptiveController, AdaptiveParams
 from wip_control.core.baseline import BaselineController, BaselineParams
-from wip_control.core.commands import CommandShaper
+from wip_control.core.commands import CommandLimiter, CommandShaper
 from wip_control.core.config import (
     AdaptiveConfig,
     BaselineConfig,
@@ -63,11 +63,15 @@ class TrajectoryGenerator:
     def __init__(self, cfg: TrajectoryConfig) -> None:
         self.cfg = cfg
         self.shaper: CommandShaper | None = None
+        self.limiter = CommandLimiter(cfg.limits, rate_limited=not cfg.shaping.enabled)
         self.agict = AGICT(cfg.agict)
 
     def step(self, t: float, meas: Measurement, v_cmd: float, omega_cmd: float,
              stale: bool) -> TrajectorySample:
-        """Desired trajectory at ``t`` (s) for the measurement and the latest command."""
+        """Desired trajectory at ``t`` (s) for the measurement and the latest command (limited
+        by :class:`~wip_control.core.commands.CommandLimiter` first: ``cmd_v`` and
+        ``cmd_omega`` of the sample are the command followed)."""
+        v_cmd, omega_cmd, _ = self.limiter.apply(t, v_cmd, omega_cmd)
         body = body_state(meas, self.cfg.geometry)
         if self.shaper is None:  # first sample: start from the plant's forward state
             self.shaper = CommandShaper(self.cfg.shaping, x0=body.s, v0=v_cmd,

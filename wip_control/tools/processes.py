@@ -286,9 +286,44 @@ def default_lock_dir() -> Path:
     return Path(tempfile.gettempdir()) / 'wip_control_ros_domains'
 
 
+#: RTPS well-known ports (DDS-RTPS 2.x, section 9.6.1.1): every participant of domain ``d``
+#: binds UDP ports in ``PB + DG * d .. PB + DG * (d + 1) - 1`` (metatraffic and user traffic,
+#: multicast and per-participant unicast), whatever the DDS vendor.
+RTPS_PORT_BASE = 7400
+RTPS_DOMAIN_GAIN = 250
+PROC_UDP_TABLES = ('/proc/net/udp', '/proc/net/udp6')
+
+
+def bound_udp_ports(tables: Sequence[str] = PROC_UDP_TABLES) -> set[int]:
+    """Local UDP ports bound by any process in this network namespace (from ``/proc/net``)."""
+    ports: set[int] = set()
+    for table in tables:
+        try:
+            lines = Path(table).read_text().splitlines()[1:]
+        except OSError:
+            continue
+        for line in lines:
+            fields = line.split()
+            if len(fields) > 1 and ':' in fields[1]:
+                ports.add(int(fields[1].rsplit(':', 1)[1], 16))
+    return ports
+
+
+def domain_in_use(domain_id: int, ports: set[int] | None = None) -> bool:
+    """Whether a DDS participant of ``domain_id`` lives on this host (any process, any tool).
+
+    Probes the RTPS port range of the domain in the kernel's UDP tables: no traffic is sent
+    and no ROS import is needed. A live ROS graph that never took a lease is seen as well.
+    """
+    first = RTPS_PORT_BASE + RTPS_DOMAIN_GAIN * domain_id
+    bound = bound_udp_ports() if ports is None else ports
+    return any(first <= p < first + RTPS_DOMAIN_GAIN for p in bound)
+
+
 def allocate_domain_id(*, lock_dir: str | os.PathLike[str] | None = None,
                        first: int = DOMAIN_ID_MIN, last: int = DOMAIN_ID_MAX,
-                       rng: random.Random | None = None) -> DomainLease:
+                       rng: random.Random | None = None,
+                       probe: Callable[[int], bool] = domain_in_use) -> DomainLease:
     """Lease a ``ROS_DOMAIN_ID`` in ``first..last`` that no other live lease holds.
 
     Parameters
@@ -300,6 +335,10 @@ def allocate_domain_id(*, lock_dir: str | os.PathLike[str] | None = None,
         Inclusive id range.
     rng
         Source of the random starting id (spreads concurrent runs; default: seeded by the PID).
+    probe
+        ``probe(id)`` is true when the domain already has participants (default
+        :func:`domain_in_use`): such an id is skipped even though no lease holds it, since the
+        lock files only coordinate the users of this function.
 
     Returns
     -------
@@ -309,7 +348,7 @@ def allocate_domain_id(*, lock_dir: str | os.PathLike[str] | None = None,
     Raises
     ------
     RuntimeError
-        If every id in the range is held.
+        If every id in the range is held or in use.
     """
     if not 0 <= first <= last <= 232:
         raise ValueError(f'bad domain id range {first}..{last} (must lie in 0..232)')
@@ -327,8 +366,13 @@ def allocate_domain_id(*, lock_dir: str | os.PathLike[str] | None = None,
             if exc.errno in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK):
                 continue
             raise
+        if probe(domain_id):  # a graph that took no lease lives there: leave it alone
+            fcntl.flock(lock_file, fcntl.LOCK_UN)
+            lock_file.close()
+            continue
         return DomainLease(domain_id, lock_file, path)
-    raise RuntimeError(f'all ROS domain ids {first}..{last} are in use (locks in {directory})')
+    raise RuntimeError(f'all ROS domain ids {first}..{last} are held or have live participants '
+                       f'(locks in {directory})')
 
 
 class ManagedProcess(NamedTuple):

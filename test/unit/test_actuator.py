@@ -1,0 +1,96 @@
+"""Motor drives (:mod:`wip_sim.actuator`) and the simulator that applies them: no command can
+raise in the integrator, absurd torques stop at the drive, a dead commander meets the watchdog."""
+
+import math
+
+import pytest
+
+from wip_sim.actuator import DriveParams, MotorDrive
+from wip_sim.disturbances import DisturbanceParams
+from wip_sim.model import OMEGA, TILT, VehicleParams
+from wip_sim.simulator import InitialState, SimParams, Simulator
+
+MS = 1_000_000  # ns
+
+
+def test_commands_inside_the_limit_pass_and_outside_are_clamped_and_counted():
+    drive = MotorDrive(DriveParams(torque_limit=50.0))
+    out = drive.limit(10.0, -49.0)
+    assert (out.tau_l, out.tau_r, out.limited) == (10.0, -49.0, False)
+    out = drive.limit(1e308, -1000.0)
+    assert (out.tau_l, out.tau_r, out.limited) == (50.0, -50.0, True)
+    assert drive.limited_count == 1
+
+
+@pytest.mark.parametrize('bad', [math.nan, math.inf, -math.inf])
+def test_a_non_finite_command_is_refused_and_the_last_output_kept(bad):
+    drive = MotorDrive(DriveParams())
+    drive.limit(3.0, 4.0)
+    out = drive.limit(bad, 1.0)
+    assert (out.tau_l, out.tau_r, out.refused) == (3.0, 4.0, True)
+    assert drive.refused_count == 1
+
+
+def test_the_watchdog_zeroes_a_stale_command_after_the_timeout():
+    drive = MotorDrive(DriveParams(command_timeout=0.05))
+    assert drive.watchdog(5.0, 5.0, 50 * MS).tau_l == 5.0  # exactly at the timeout: fresh
+    out = drive.watchdog(5.0, 5.0, 51 * MS)
+    assert out.timed_out and (out.tau_l, out.tau_r) == (0.0, 0.0)
+    assert drive.timeout_count == 1
+    assert drive.watchdog(2.0, 2.0, 1 * MS).tau_l == 2.0  # a fresh command again
+
+
+def test_the_hold_action_keeps_the_last_applied_torque():
+    drive = MotorDrive(DriveParams(command_timeout=0.05, timeout_action='hold'))
+    drive.watchdog(7.0, -7.0, 0)
+    out = drive.watchdog(99.0, 99.0, 60 * MS)
+    assert out.timed_out and (out.tau_l, out.tau_r) == (7.0, -7.0)
+
+
+def test_no_command_yet_is_a_zero_command_not_a_timeout():
+    drive = MotorDrive(DriveParams())
+    out = drive.watchdog(5.0, 5.0, None)
+    assert (out.tau_l, out.tau_r, out.timed_out) == (0.0, 0.0, False)
+
+
+@pytest.mark.parametrize('kw, match', [(dict(torque_limit=math.inf), 'torque_limit'),
+                                       (dict(torque_limit=0.0), 'torque_limit'),
+                                       (dict(command_timeout=-1.0), 'command_timeout'),
+                                       (dict(timeout_action='brake'), 'timeout_action')])
+def test_bad_drive_parameters_are_rejected_naming_the_field(kw, match):
+    with pytest.raises(ValueError, match=match):
+        DriveParams(**kw)
+
+
+def simulator(**drive) -> Simulator:
+    return Simulator(VehicleParams(), DisturbanceParams(), InitialState(), SimParams(),
+                     DriveParams(**drive))
+
+
+def test_the_simulator_applies_the_drive_limit_and_never_raises():
+    sim = simulator(torque_limit=80.0)
+    for tau in (1e308, -1e308, math.nan, math.inf):
+        sim.step(tau, tau)  # the paper: 1e308 made math.sin raise in the model
+    assert max(abs(v) for v in sim.applied) <= 80.0
+    assert all(math.isfinite(v) for v in sim.state)
+    assert sim.drive.limited_count == 2 and sim.drive.refused_count == 2
+
+
+def test_a_non_finite_tilt_is_a_fall_with_its_reason():
+    sim = simulator()
+    assert not sim.fallen and sim.fall_reason == ''
+    sim.state[TILT] = math.nan
+    assert sim.fallen
+    assert 'non-finite' in sim.fall_reason
+
+
+def test_a_model_that_cannot_be_integrated_ends_the_run_as_a_fall():
+    sim = simulator()
+    sim.state[OMEGA] = 1e200  # upright, but omega^2 overflows: the accelerations are not finite
+    assert not sim.fallen
+    sim.step(0.0, 0.0)
+    assert sim.fallen
+    assert 'non-finite state' in sim.fall_reason or 'could not be integrated' in sim.fall_reason
+    frozen = list(sim.state)
+    sim.step(1.0, 1.0)  # a fallen simulator no longer moves, and still does not raise
+    assert sim.state == frozen and sim.step_index == 2

@@ -1,0 +1,110 @@
+"""The wheel motor drives: what the plant does with a torque command before it reaches the model.
+
+A real drive never applies what it is sent as is. :class:`MotorDrive` models the two behaviours
+of an industrial servo drive that protect the vehicle from its commander:
+
+* **torque limit** (a current limit): each wheel's command is clamped to
+  ``+-torque_limit`` N*m, and a non-finite command is refused (the previous output is kept);
+  both are counted;
+* **command watchdog**: when no fresh command arrived for ``command_timeout`` s of plant time
+  (the torque's stamp is the state it was computed from, so its age is plant time minus that
+  stamp), the drive applies ``timeout_action``: ``'zero'`` (safe torque off, the default of
+  drives: the wheels go free) or ``'hold'`` (keep the last torque). The watchdog acts in
+  realtime pacing only: in lockstep the plant never steps without the torque of the step.
+
+Pure (no ROS): the simulator applies :meth:`MotorDrive.limit` to every command, the plant node
+feeds the watchdog with plant time, both in integer nanoseconds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import NamedTuple
+
+TIMEOUT_ACTIONS = ('zero', 'hold')
+
+
+@dataclass(frozen=True)
+class DriveParams:
+    """Motor drive limits of the plant.
+
+    Parameters
+    ----------
+    torque_limit : float
+        Per-wheel torque limit of the drives, N*m (finite: every drive has one). The Section VI
+        runs stay below ~40 N*m per wheel; 100 N*m leaves every controller of this project
+        its authority and stops absurd commands (1e3..1e308 N*m) at the drive.
+    command_timeout : float
+        Plant time without a fresh torque after which the watchdog acts, s (realtime pacing).
+    timeout_action : str
+        ``'zero'`` (safe torque off) or ``'hold'`` (keep the last torque).
+    """
+
+    torque_limit: float = 100.0
+    command_timeout: float = 0.25
+    timeout_action: str = 'zero'
+
+    def __post_init__(self) -> None:
+        for name in ('torque_limit', 'command_timeout'):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or isinstance(v, bool) or \
+                    not math.isfinite(v) or v <= 0.0:
+                raise ValueError(f'drive.{name} must be finite and > 0, got {v!r}')
+        if self.timeout_action not in TIMEOUT_ACTIONS:
+            raise ValueError(f'drive.timeout_action must be one of {TIMEOUT_ACTIONS}, '
+                             f'got {self.timeout_action!r}')
+
+    @property
+    def command_timeout_ns(self) -> int:
+        return int(round(self.command_timeout * 1e9))
+
+
+class DriveOutput(NamedTuple):
+    """The torques a drive applies, N*m, and why they may differ from the command."""
+
+    tau_l: float
+    tau_r: float
+    limited: bool    # clamped to the torque limit
+    refused: bool    # the command was not finite: the previous output was kept
+    timed_out: bool  # the watchdog acted
+
+
+class MotorDrive:
+    """Both wheel drives: torque limit, non-finite guard and the command watchdog."""
+
+    def __init__(self, params: DriveParams) -> None:
+        self.params = params
+        self.last = (0.0, 0.0)
+        self.limited_count = 0
+        self.refused_count = 0
+        self.timeout_count = 0  # commands replaced by the watchdog's action
+
+    def limit(self, tau_l: float, tau_r: float) -> DriveOutput:
+        """What the drives apply for command ``(tau_l, tau_r)`` (N*m); counts what it changed."""
+        if not (math.isfinite(tau_l) and math.isfinite(tau_r)):
+            self.refused_count += 1
+            return DriveOutput(self.last[0], self.last[1], False, True, False)
+        lim = self.params.torque_limit
+        out_l = min(max(tau_l, -lim), lim)
+        out_r = min(max(tau_r, -lim), lim)
+        limited = out_l != tau_l or out_r != tau_r
+        if limited:
+            self.limited_count += 1
+        self.last = (out_l, out_r)
+        return DriveOutput(out_l, out_r, limited, False, False)
+
+    def watchdog(self, tau_l: float, tau_r: float, age_ns: int | None) -> DriveOutput:
+        """:meth:`limit`, or the timeout action when the command is ``age_ns`` ns old.
+
+        ``age_ns`` is plant time minus the command's stamp (None: no command yet, which the
+        drive treats as a zero command that is never stale).
+        """
+        if age_ns is None:
+            return self.limit(0.0, 0.0)
+        if age_ns > self.params.command_timeout_ns:
+            self.timeout_count += 1
+            if self.params.timeout_action == 'zero':
+                self.last = (0.0, 0.0)
+            return DriveOutput(self.last[0], self.last[1], False, False, True)
+        return self.limit(tau_l, tau_r)
