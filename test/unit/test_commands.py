@@ -90,3 +90,32 @@ def test_bad_shaping_limits_are_rejected_naming_the_field(field):
         ShapingParams(**{field: 0.0})
     with pytest.raises(ValueError, match=field):
         ShapingParams(**{field: math.inf})
+
+
+def test_the_limiter_clamps_velocities_in_every_configuration_and_counts():
+    from wip_control.core.commands import CommandLimiter, CommandLimits
+    lim = CommandLimiter(CommandLimits(v_max=1.0, omega_max=0.5), rate_limited=False)
+    assert lim.apply(0.0, 0.3, -0.2) == (0.3, -0.2, False)
+    assert lim.apply(0.001, 1e9, -1e308) == (1.0, -0.5, True)  # finite but absurd
+    assert lim.clamped_count == 1
+
+
+def test_the_limiter_bounds_the_rate_of_change_when_shaping_is_off():
+    from wip_control.core.commands import CommandLimiter, CommandLimits
+    lim = CommandLimiter(CommandLimits(v_max=2.0, accel_max=0.5, yaw_accel_max=1.0),
+                         rate_limited=True)
+    assert lim.apply(0.0, 0.0, 0.0).v == 0.0  # the first command is taken as it is
+    out = lim.apply(0.1, 1.0, -1.0)  # a step: 0.5 m/s^2 and 1 rad/s^2 over 0.1 s
+    assert out.v == pytest.approx(0.05) and out.omega == pytest.approx(-0.1) and out.clamped
+    v = out.v
+    for k in range(2, 40):
+        v = lim.apply(0.1 * k, 1.0, -1.0).v
+    assert v == pytest.approx(1.0)  # reached after 2 s, then held exactly
+    assert not lim.apply(4.0, 1.0, -1.0).clamped
+
+
+@pytest.mark.parametrize('field', ['v_max', 'omega_max', 'accel_max', 'yaw_accel_max'])
+def test_limits_must_be_finite_and_positive(field):
+    from wip_control.core.commands import CommandLimits
+    with pytest.raises(ValueError, match=field):
+        CommandLimits(**{field: math.inf})

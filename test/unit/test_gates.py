@@ -1,0 +1,83 @@
+"""Input gates (:mod:`wip_control.core.gates`): time and plausibility, fed stamps and values."""
+
+import math
+
+import pytest
+
+from wip_control.core.gates import PlausibilityParams, Stamp, StampGate, StateGate
+from wip_sim.kinematics import Measurement
+
+MS = 1_000_000
+
+
+def test_stamps_must_advance_and_a_repeat_is_recognised():
+    gate = StampGate(horizon_ns=100 * MS)
+    assert gate.check(0) is Stamp.NEW
+    assert gate.check(1 * MS) is Stamp.NEW
+    assert gate.check(1 * MS) is Stamp.REPEAT
+    assert gate.check(0) is Stamp.PAST  # time going back is rejected, never a restart
+    assert gate.last_ns == 1 * MS and gate.rejected_past == 1
+
+
+def test_a_stamp_too_far_ahead_is_rejected_and_does_not_move_the_gate():
+    gate = StampGate(horizon_ns=100 * MS)
+    gate.check(5 * MS)
+    assert gate.check(5 * MS + 10_000 * MS) is Stamp.FUTURE  # +10 s
+    assert gate.check(10**6 * 10**9) is Stamp.FUTURE  # +1e6 s
+    assert gate.check(6 * MS) is Stamp.NEW  # the real stream goes on
+    assert gate.rejected_future == 2
+
+
+def test_the_first_stamp_is_bounded_by_the_clock():
+    gate = StampGate(horizon_ns=100 * MS)
+    assert gate.check(10**15) is Stamp.FUTURE  # an impostor's first word is not believed
+    assert gate.check(30_000 * MS, clock_ns=29_990 * MS) is Stamp.NEW  # a node started mid-run
+
+
+def test_reset_is_the_only_way_back():
+    gate = StampGate(horizon_ns=100 * MS)
+    gate.check(50 * MS)
+    assert gate.check(0) is Stamp.PAST
+    gate.reset()
+    assert gate.check(0) is Stamp.NEW
+
+
+def meas(**kw) -> Measurement:
+    values = dict(wheel_pos_l=0.0, wheel_pos_r=0.0, wheel_vel_l=0.0, wheel_vel_r=0.0, tilt=0.0,
+                  tilt_rate=0.0, effort_l=0.0, effort_r=0.0)
+    values.update(kw)
+    return Measurement(**values)
+
+
+@pytest.mark.parametrize('kw', [dict(tilt=1.46), dict(tilt=-1.5), dict(tilt_rate=25.0),
+                                dict(wheel_vel_l=-300.0), dict(wheel_pos_r=1e308),
+                                dict(effort_l=2e4), dict(tilt=math.nan)])
+def test_states_beyond_the_bounds_are_rejected_with_a_reason(kw):
+    gate = StateGate(PlausibilityParams())
+    reason = gate.check(0, meas(**kw))
+    assert reason is not None and list(kw)[0].split('_')[0] in reason
+    assert gate.rejected == 1 and gate.last is None
+
+
+def test_a_jump_the_vehicle_cannot_make_in_the_elapsed_time_is_rejected():
+    gate = StateGate(PlausibilityParams(tilt_rate_max=20.0, wheel_rate_max=200.0))
+    assert gate.check(0, meas(tilt=0.0)) is None
+    assert 'tilt moved' in gate.check(1 * MS, meas(tilt=1.3))  # 1300 rad/s
+    assert 'wheel_pos_l moved' in gate.check(1 * MS, meas(wheel_pos_l=5.0))
+    # the same change is believable when enough time has passed: 1.3 rad in 0.1 s = 13 rad/s
+    assert gate.check(100 * MS, meas(tilt=1.3, tilt_rate=13.0)) is None
+
+
+def test_a_real_motion_at_the_rate_limit_passes():
+    gate = StateGate(PlausibilityParams(tilt_rate_max=20.0))
+    tilt = 0.0
+    for k in range(50):
+        assert gate.check(k * MS, meas(tilt=tilt, tilt_rate=19.9)) is None
+        tilt += 19.9e-3
+
+
+def test_plausibility_limits_are_validated():
+    with pytest.raises(ValueError, match='tilt_max'):
+        PlausibilityParams(tilt_max=math.pi / 2)
+    with pytest.raises(ValueError, match='wheel_rate_max'):
+        PlausibilityParams(wheel_rate_max=math.inf)

@@ -1,0 +1,177 @@
+"""Input gates of the nodes: what a well-formed message must also satisfy to be believed.
+
+Shape checks (finite values, lengths, labels, joint names) happen when a message is decoded.
+These gates are the next layers of the defence in depth (DESIGN.md "Safety and bad input"):
+
+* :class:`StampGate` -- **time**: per source, stamps (integer ns of plant time) must advance. A
+  stamp equal to the last accepted one is a *repeat* (lockstep republishes a state whose answer
+  was lost; the node answers it from its cache); an earlier stamp is *past* and a stamp more
+  than ``horizon`` ahead of both the last accepted stamp and the node's clock is *future*: both
+  are rejected and counted. Time going back is never a reset: a new run is a new process, or
+  an explicit :meth:`StampGate.reset`.
+* :class:`StateGate` -- **plausibility** of a ``joint_states`` measurement: the tilt stays
+  away from the model's singularity at pi/2, rates stay within what the vehicle can do, and
+  between two accepted states nothing moves faster than those rates allow in the plant time
+  that elapsed (a wheel position of 1e308, or a tilt of 1.3 rad one period after 0.0, is not a
+  state of this vehicle, whoever sent it).
+
+Pure: integer nanoseconds and floats in, a verdict out; the nodes count and report rejections.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import enum
+import math
+
+from wip_sim.kinematics import Measurement
+
+
+class Stamp(enum.Enum):
+    """Verdict of :meth:`StampGate.check`."""
+
+    NEW = 'new'        # accept: later than the last accepted stamp, not too far ahead
+    REPEAT = 'repeat'  # the last accepted stamp again: answer from the cache
+    PAST = 'past'      # reject: earlier than the last accepted stamp
+    FUTURE = 'future'  # reject: too far ahead
+
+
+class StampGate:
+    """Monotonic stamps of one source, with a bound on how far ahead a stamp may be.
+
+    Parameters
+    ----------
+    horizon_ns : int
+        Largest admissible step ahead, ns of plant time: of the last accepted stamp, or of the
+        node's own clock (``/clock``) when that is later. Before anything was accepted and
+        while the clock reads 0, stamps up to ``horizon_ns`` are accepted (a run starts at 0).
+    """
+
+    def __init__(self, horizon_ns: int) -> None:
+        if horizon_ns <= 0:
+            raise ValueError(f'horizon_ns must be > 0, got {horizon_ns}')
+        self.horizon_ns = horizon_ns
+        self.last_ns: int | None = None
+        self.rejected_past = 0
+        self.rejected_future = 0
+
+    def check(self, t_ns: int, clock_ns: int = 0) -> Stamp:
+        """Verdict for stamp ``t_ns``; a NEW stamp becomes the last accepted one."""
+        last = self.last_ns
+        if last is not None:
+            if t_ns == last:
+                return Stamp.REPEAT
+            if t_ns < last:
+                self.rejected_past += 1
+                return Stamp.PAST
+        reference = max(last if last is not None else 0, clock_ns)
+        if t_ns - reference > self.horizon_ns:
+            self.rejected_future += 1
+            return Stamp.FUTURE
+        self.last_ns = t_ns
+        return Stamp.NEW
+
+    def reset(self) -> None:
+        """Forget the last stamp (an explicit new-run event, never a stamp going back)."""
+        self.last_ns = None
+
+
+@dataclass(frozen=True)
+class PlausibilityParams:
+    """What a ``joint_states`` measurement of this vehicle can be.
+
+    Parameters
+    ----------
+    tilt_max : float
+        Largest believable ``|tilt|``, rad (< pi/2, where the model is singular; above every
+        fall limit, so a real fall is still seen and handled by the tilt fault).
+    tilt_rate_max : float
+        Largest believable ``|tilt_rate|``, rad/s.
+    wheel_rate_max : float
+        Largest believable wheel rate magnitude, rad/s.
+    wheel_angle_max : float
+        Largest believable wheel angle magnitude, rad (1e6 rad is 500 km at R = 0.5 m).
+    effort_max : float
+        Largest believable reported wheel torque magnitude, N*m.
+    """
+
+    tilt_max: float = 1.45
+    tilt_rate_max: float = 20.0
+    wheel_rate_max: float = 200.0
+    wheel_angle_max: float = 1e6
+    effort_max: float = 1e4
+
+    def __post_init__(self) -> None:
+        for name in ('tilt_max', 'tilt_rate_max', 'wheel_rate_max', 'wheel_angle_max',
+                     'effort_max'):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or isinstance(v, bool) or \
+                    not math.isfinite(v) or v <= 0.0:
+                raise ValueError(f'plausibility.{name} must be finite and > 0, got {v!r}')
+        if self.tilt_max >= math.pi / 2:
+            raise ValueError(f'plausibility.tilt_max must be < pi/2, got {self.tilt_max!r}')
+
+
+#: Slack of the jump test on top of rate x elapsed time: rounding of the stamps and the
+#: integration within one period (rad).
+JUMP_SLACK = 1e-6
+
+
+class StateGate:
+    """Bounds and jumps of consecutive ``joint_states`` measurements of one source."""
+
+    def __init__(self, params: PlausibilityParams) -> None:
+        self.params = params
+        self.last: tuple[int, Measurement] | None = None
+        self.rejected = 0
+
+    def check(self, t_ns: int, m: Measurement) -> str | None:
+        """``None`` if ``m`` at ``t_ns`` is believable (it becomes the reference for the next
+        one), else the reason it is not (counted)."""
+        reason = self._bounds(m) or self._jump(t_ns, m)
+        if reason is not None:
+            self.rejected += 1
+            return reason
+        self.last = (t_ns, m)
+        return None
+
+    def reset(self) -> None:
+        """Forget the reference state (an explicit reset of the vehicle)."""
+        self.last = None
+
+    def _bounds(self, m: Measurement) -> str | None:
+        p = self.params
+        if not abs(m.tilt) <= p.tilt_max:
+            return f'tilt {m.tilt:.4g} rad beyond plausibility.tilt_max = {p.tilt_max}'
+        if not abs(m.tilt_rate) <= p.tilt_rate_max:
+            return (f'tilt rate {m.tilt_rate:.4g} rad/s beyond plausibility.tilt_rate_max = '
+                    f'{p.tilt_rate_max}')
+        for name in ('wheel_vel_l', 'wheel_vel_r'):
+            v = getattr(m, name)
+            if not abs(v) <= p.wheel_rate_max:
+                return f'{name} {v:.4g} rad/s beyond plausibility.wheel_rate_max'
+        for name in ('wheel_pos_l', 'wheel_pos_r'):
+            v = getattr(m, name)
+            if not abs(v) <= p.wheel_angle_max:
+                return f'{name} {v:.4g} rad beyond plausibility.wheel_angle_max'
+        for name in ('effort_l', 'effort_r'):
+            v = getattr(m, name)
+            if not abs(v) <= p.effort_max:
+                return f'{name} {v:.4g} N*m beyond plausibility.effort_max'
+        return None
+
+    def _jump(self, t_ns: int, m: Measurement) -> str | None:
+        if self.last is None:
+            return None
+        t0, m0 = self.last
+        dt = (t_ns - t0) * 1e-9
+        if dt <= 0.0:
+            return None  # repeats and order are the stamp gate's business
+        p = self.params
+        for name, rate in (('tilt', p.tilt_rate_max), ('wheel_pos_l', p.wheel_rate_max),
+                           ('wheel_pos_r', p.wheel_rate_max)):
+            change = abs(getattr(m, name) - getattr(m0, name))
+            if not change <= rate * dt + JUMP_SLACK:
+                return (f'{name} moved {change:.4g} in {dt:.4g} s: faster than this vehicle '
+                        f'can ({rate} per s)')
+        return None
