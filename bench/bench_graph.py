@@ -26,6 +26,7 @@ import time
 
 from wip_control.core.closed_loop import run_sampled
 from wip_control.core.config import load_config, packaged_config
+from wip_control.core.counters import LOCKSTEP_MISSES, OVERRUNS
 from wip_control.tools import processes
 
 
@@ -62,8 +63,8 @@ def graph_run(workdir: Path, label: str, period: float, duration: float, mode: s
     result = {k: float(plant[k]) for k in ('steps_per_s', 'rtf', 'jitter_p50_us',
                                            'jitter_p99_us', 'jitter_max_us', 'cmd_age_p50_ms',
                                            'cmd_age_max_ms') if k in plant}
-    result['overruns'] = int(plant.get('overruns', 0))
-    result['misses'] = int(plant.get('lockstep_misses', 0))
+    result['overruns'] = int(plant.get(OVERRUNS, 0))
+    result['misses'] = int(plant.get(LOCKSTEP_MISSES, 0))
     steps = summary['steps'] or 1
     cpu = summary.get('cpu_s', {})
     result['cpu_us_per_step'] = sum(cpu.values()) * 1e6 / steps

@@ -8,6 +8,7 @@ import math
 from conftest import load_json, node_status, probe_cmd, start_graph, wait_file
 import pytest
 
+from wip_control.core.counters import MESSAGES_REJECTED
 from wip_control.tools.processes import wait_for
 
 TORQUE_LIMIT = 60.0  # N*m: finite for this test so "within the limit" can fail
@@ -44,7 +45,7 @@ def test_bad_input_is_rejected_counted_and_survived(processes, tmp_path, control
     def counted(doc: dict) -> bool:
         for name, n in expected.items():
             status = node_status(doc, name)
-            if status is None or int(status['values']['messages_rejected']) < n:
+            if status is None or int(status['values'][MESSAGES_REJECTED]) < n:
                 return False
         return True
 
@@ -52,11 +53,11 @@ def test_bad_input_is_rejected_counted_and_survived(processes, tmp_path, control
         doc = wait_file(out, 30, 'every node to count the rejected messages', counted)
     except TimeoutError:
         doc = load_json(out)
-        counts = {n: (node_status(doc, n) or {}).get('values', {}).get('messages_rejected')
+        counts = {n: (node_status(doc, n) or {}).get('values', {}).get(MESSAGES_REJECTED)
                   for n in expected}
         raise AssertionError(f'rejected counts {counts}, expected at least {expected}') from None
     for name, n in expected.items():
-        assert int(node_status(doc, name)['values']['messages_rejected']) == n, name
+        assert int(node_status(doc, name)['values'][MESSAGES_REJECTED]) == n, name
     # The graph kept running: every process alive, torques still coming, all of them safe.
     count = len(doc['controller_torques'])
     wait_file(out, 30, 'more controller output after the injection',

@@ -7,6 +7,7 @@ from conftest import load_json, node_status, PAPER, probe_cmd, start_graph, wait
 import numpy as np
 import pytest
 
+from wip_control.core.counters import STALE_INPUTS
 from wip_control.tools.processes import wait_for
 from wip_control.wire.layouts import CONTROLLER_STATE_LAYOUT, TILT_REFERENCE_LAYOUT
 
@@ -42,6 +43,6 @@ def test_a_stale_cmd_vel_is_flagged_and_reported(processes, tmp_path):
     wait_for(lambda: (node_status(load_json(out), 'trajectory_generator') or {}).get(
         'message', '').startswith('cmd_vel stale'), 30, 'the generator to report it')
     status = node_status(load_json(out), 'trajectory_generator')
-    assert status['level'] == 1 and int(status['values']['stale_inputs']) == 1
+    assert status['level'] == 1 and int(status['values'][STALE_INPUTS]) == 1
     assert doc['tilt_stale'] == 1.0
     assert TILT_REFERENCE_LAYOUT.index('cmd_stale') > 0

@@ -6,7 +6,7 @@ from __future__ import annotations
 from conftest import node_status, probe_cmd, start_graph, wait_file
 import pytest
 
-from wip_control.ros.diagnostics import COUNTERS
+from wip_control.core.counters import COUNTERS
 from wip_control.wire import layouts
 
 STACK = ('command', 'trajectory_generator', 'reference_model', 'adaptive_controller', 'plant')

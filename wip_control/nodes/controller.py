@@ -9,17 +9,11 @@ arithmetic is :class:`wip_control.core.stack.AdaptiveTorqueController` /
 supervision).
 
 Supervision on top of the core's saturation and tilt fault (latched until ``~/reset_fault``):
-
-* stale state: no ``joint_states`` for ``safety.state_timeout`` (wall) after the last one was
-  answered -> ERROR and zero torque, repeated while stale as long as a ``joint_states``
-  publisher is still matched (a hung or killed plant; a plant that ended its run and left the
-  graph cleanly gets no zero-torque stream); once the plant reports ``finished`` on
-  ``/diagnostics`` and every state was answered, silence is the end of the run, not a stale
-  input (so a recorded run holds exactly one torque per step);
-* stale reference: states keep arriving but no torque was computed for ``safety.state_timeout``
-  (no matching reference) -> zero torque and ERROR. When only the newest state waits (lockstep:
-  the plant waits for this very answer) it only warns, so a slow moment on a busy machine never
-  changes a lockstep run.
+a stale ``joint_states`` or reference gives ERROR and zero torque, a lockstep wait only warns,
+the plant's ``finished`` on ``/diagnostics`` ends the run (rules and reasons:
+:class:`wip_control.core.watchdog.InputWatchdog`). States pair with references by stamp, a
+repeated stamp gets the identical answer again, a rewound one restarts the core
+(:class:`wip_control.core.pairing.StampPairer`).
 
 Gains (``adaptive.*`` except ``theta0``; ``baseline`` gains and ``model_error``) and
 ``safety.*`` may change at run time; they are validated and applied with ``set_gains``.
@@ -27,7 +21,6 @@ Gains (``adaptive.*`` except ``theta0``; ``baseline`` gains and ``model_error``)
 
 from __future__ import annotations
 
-from collections import OrderedDict
 import sys
 import time
 from typing import Any
@@ -38,13 +31,16 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from wip_control.core.config import AdaptiveConfig, BaselineConfig
+from wip_control.core.counters import STALE_INPUTS
+from wip_control.core.pairing import Arrival, Pair, StampPairer
 from wip_control.core.stack import (
     AdaptiveTorqueController,
     BaselineTorqueController,
     reference_from_array,
     TrajectorySample,
 )
-from wip_control.ros import codecs, diagnostics, errors, qos, spin
+from wip_control.core.watchdog import InputWatchdog, WatchAction
+from wip_control.ros import codecs, diagnostics, qos, spin
 from wip_control.ros.node import StackNode
 from wip_control.wire.layouts import (
     CONTROLLER_STATE,
@@ -61,7 +57,6 @@ from wip_control.wire.layouts import (
 from wip_sim.kinematics import Measurement
 from wip_sim.simulator import ns_to_s
 
-PENDING_MAX = 64  # unanswered states / early references kept for pairing
 PLANT_NODE = 'plant'  # the node whose 'finished' diagnostics ends the run (same namespace)
 
 ADAPTIVE_WRITABLE = ('adaptive.K', 'adaptive.gamma_theta', 'adaptive.gamma_z',
@@ -69,6 +64,7 @@ ADAPTIVE_WRITABLE = ('adaptive.K', 'adaptive.gamma_theta', 'adaptive.gamma_z',
                      'adaptive.theta_leakage', 'adaptive.theta_max', 'safety.')
 BASELINE_WRITABLE = ('baseline.k11', 'baseline.k12', 'baseline.k31', 'baseline.k32',
                      'baseline.model_error', 'baseline.compensate_disturbance', 'safety.')
+Answer = tuple[bytes, bytes]  # the published torque and controller-state bytes of one stamp
 
 
 class ControllerNode(StackNode):
@@ -101,17 +97,11 @@ class ControllerNode(StackNode):
         # The plant reports the end of its run on /diagnostics ('finished'): after that, no
         # state is expected and its absence is not a stale input.
         self.plant_name = f'{self.get_namespace().rstrip("/")}/{PLANT_NODE}'
-        self.run_finished = False
         self.create_subscription(DiagnosticArray, DIAGNOSTICS, self._on_diagnostics,
                                  qos.DIAGNOSTICS_QOS)
-        # Pairing by stamp (integer ns): state -> (measurement, wall arrival time).
-        self.states: OrderedDict[int, tuple[Measurement, float]] = OrderedDict()
-        self.refs: OrderedDict[int, tuple[float, ...]] = OrderedDict()
-        self.last: tuple[int, bytes, bytes] | None = None  # answered stamp, torque, state bytes
-        self.latest_ns: int | None = None
-        self.latest_wall = 0.0
-        self.last_answer_wall = time.monotonic()
-        self.stale: str | None = None
+        self.pairer: StampPairer[Measurement, tuple[float, ...], Answer] = StampPairer()
+        self.watch = InputWatchdog(self.cfg.safety.state_timeout, JOINT_STATES, self.ref_topic,
+                                   time.monotonic())
         self.fault = False
         self.saturated = 0
         self.watchdog = self.every(self.cfg.safety.state_timeout / 4.0, self._watchdog)
@@ -127,6 +117,7 @@ class ControllerNode(StackNode):
         self.core.cfg = cfg
         self.core.set_gains(cfg.adaptive if self.kind == 'adaptive' else cfg.baseline)
         self.core.supervisor.params = cfg.safety
+        self.watch.timeout = cfg.safety.state_timeout
         self.watchdog.reset(cfg.safety.state_timeout / 4.0)
 
     def ready(self) -> bool:
@@ -149,77 +140,52 @@ class ControllerNode(StackNode):
         for status in msg.status:
             if status.name == self.plant_name:
                 finished = diagnostics.status_values(status).get('finished') == 'true'
-                if finished != self.run_finished:
-                    self.run_finished = finished
+                if self.watch.set_run_finished(finished):
                     self.diagnostics_changed()
 
     def _on_state(self, buf: bytes) -> None:
-        try:
-            t_ns, meas = self._joints.decode(buf)
-        except errors.InputError as exc:
-            self.reject(JOINT_STATES, str(exc))
+        decoded = self.decode_or_reject(self._joints.decode, buf, JOINT_STATES)
+        if decoded is None:
             return
-        now = time.monotonic()
-        last = self.last
-        if last is not None:
-            if t_ns == last[0]:  # a republished state: answer it again, identically
-                self.latest_wall = now
-                self.torque_pub.publish(last[1])
-                self.state_pub.publish(last[2])
-                return
-            if t_ns < last[0]:
-                self.get_logger().warning('joint_states time went back (a new run?): '
-                                          'restarting the controller')
-                self.core = self._make_core()
-                self.states.clear()
-                self.refs.clear()
-                self.last = None
-        self.latest_ns = t_ns
-        self.latest_wall = now
-        ref = self.refs.pop(t_ns, None)
-        if ref is not None:
-            self._compute(t_ns, meas, ref)
+        self.watch.state_arrived(time.monotonic())
+        got = self.pairer.offer_state(*decoded)
+        if got.arrival is Arrival.REPEAT:  # a republished state: answer it again, identically
+            self._publish(got.answer)
             return
-        self.states[t_ns] = (meas, now)
-        if len(self.states) > PENDING_MAX:
-            self.states.popitem(last=False)
+        if got.arrival is Arrival.REWIND:
+            self.get_logger().warning('joint_states time went back (a new run?): '
+                                      'restarting the controller')
+            self.core = self._make_core()
+        if got.pair is not None:
+            self._compute(got.pair)
 
     def _on_ref(self, buf: bytes) -> None:
-        try:
-            values = self._ref.decode(buf)
-        except errors.InputError as exc:
-            self.reject(self.ref_topic, str(exc))
+        values = self.decode_or_reject(self._ref.decode, buf, self.ref_topic)
+        if values is None:
             return
-        t_ns = codecs.stamp_ns_of(values)
-        if self.last is not None and t_ns <= self.last[0]:
-            return  # the answer to this stamp is out already (a repeated reference)
-        entry = self.states.pop(t_ns, None)
-        if entry is None:
-            self.refs[t_ns] = values
-            if len(self.refs) > PENDING_MAX:
-                self.refs.popitem(last=False)
-            return
-        self._compute(t_ns, entry[0], values)
+        pair = self.pairer.offer_reference(codecs.stamp_ns_of(values), values)
+        if pair is not None:
+            self._compute(pair)
 
-    def _compute(self, t_ns: int, meas: Measurement, ref: tuple[float, ...]) -> None:
-        t = ns_to_s(t_ns)
+    def _publish(self, answer: Answer) -> None:
+        self.torque_pub.publish(answer[0])
+        self.state_pub.publish(answer[1])
+
+    def _compute(self, pair: Pair[Measurement, tuple[float, ...]]) -> None:
+        t, meas, ref = ns_to_s(pair.stamp_ns), pair.state, pair.reference
         if self.kind == 'adaptive':
             out = self.core.step(t, meas, reference_from_array(ref)[1])
         else:
             out = self.core.step(t, meas, TrajectorySample(*ref))
-        torque = self._torque.encode((out.stamp, out.tau_left, out.tau_right))
-        state = self._cstate.encode(out)
-        self.torque_pub.publish(torque)
-        self.state_pub.publish(state)
-        self.last = (t_ns, torque, state)
-        self.last_answer_wall = time.monotonic()
-        for old in [k for k in self.states if k < t_ns]:  # never answered (realtime skips)
-            del self.states[old]
+        answer = (self._torque.encode((out.stamp, out.tau_left, out.tau_right)),
+                  self._cstate.encode(out))
+        self._publish(answer)
+        self.pairer.answered(pair.stamp_ns, answer)
+        was_stale = self.watch.answered(time.monotonic())
         if out.saturated:
             self.saturated += 1
-        if self.stale is not None:
-            self.get_logger().info(f'inputs fresh again after stale {self.stale}')
-            self.stale = None
+        if was_stale is not None:
+            self.get_logger().info(f'inputs fresh again after stale {was_stale}')
             self.diagnostics_changed()
         if out.fault and not self.fault:
             self.fault = True
@@ -230,48 +196,34 @@ class ControllerNode(StackNode):
 
     # -- supervision --
     def _watchdog(self, late: float) -> None:
-        if self.latest_ns is None:
-            return  # nothing received yet: waiting, not stale
-        if self.run_finished and self.last is not None and self.last[0] == self.latest_ns:
-            return  # the plant ended its run and every state was answered
-        now = time.monotonic()
-        timeout = self.cfg.safety.state_timeout
-        waiting = self.last is None or self.latest_ns > self.last[0]  # newest state unanswered
-        stale = None
-        if not waiting and now - self.latest_wall > timeout:
-            stale = JOINT_STATES
-        elif waiting and now - self.last_answer_wall > timeout:
-            if len(self.states) > 1:  # the plant moved on while we had no reference
-                stale = self.ref_topic
-            else:  # lockstep: the plant waits for this answer; slow, not stale
-                self.warn_throttled('wait', f'waiting {now - self.last_answer_wall:.2f} s for '
-                                    f'{self.ref_topic} stamped {ns_to_s(self.latest_ns):.6f}')
-        if stale is None:
+        decision = self.watch.check(time.monotonic(), self.pairer.latest_ns,
+                                    self.pairer.answered_ns, len(self.pairer.states),
+                                    self.state_sub.get_publisher_count() > 0)
+        if decision.action is WatchAction.WAIT:
+            self.warn_throttled('wait', f'waiting {decision.waited:.2f} s for {self.ref_topic} '
+                                f'stamped {ns_to_s(decision.stamp_ns):.6f}')
+        if decision.action is not WatchAction.STALE:
             return
-        if self.stale != stale:
-            self.stale = stale
-            self.counters['stale_inputs'] += 1
-            self.get_logger().error(f'{stale} stale (no fresh input for {timeout} s): '
-                                    'publishing zero torque')
+        if decision.newly_stale:
+            self.counters[STALE_INPUTS] += 1
+            self.get_logger().error(f'{decision.stale} stale (no fresh input for '
+                                    f'{self.watch.timeout} s): publishing zero torque')
             self.diagnostics_changed()
-        if stale == JOINT_STATES and self.state_sub.get_publisher_count() == 0:
-            # The plant left the graph cleanly (end of a run): nobody to command, so no
-            # zero-torque stream; a plant that hangs or was killed is still matched (its DDS
-            # lease outlives it) and gets zero torque every watchdog period.
-            return
-        self.torque_pub.publish(self._torque.encode((ns_to_s(self.latest_ns), 0.0, 0.0)))
+        if decision.zero_torque:  # not to a plant that left the graph cleanly (run ended)
+            self.torque_pub.publish(self._torque.encode((ns_to_s(decision.stamp_ns), 0.0, 0.0)))
 
     def status(self) -> tuple[int, str, dict[str, Any]]:
+        stale = self.watch.stale
         values = {'fault': self.fault, 'saturated_steps': self.saturated,
-                  'stale_input': self.stale or ''}
+                  'stale_input': stale or ''}
         if self.fault:
             return diagnostics.ERROR, 'FAULT: tilt beyond safety.tilt_limit, zero torque ' \
                 '(call ~/reset_fault)', values
-        if self.stale is not None:
-            return diagnostics.ERROR, f'{self.stale} stale: zero torque', values
-        if self.latest_ns is None:
+        if stale is not None:
+            return diagnostics.ERROR, f'{stale} stale: zero torque', values
+        if self.pairer.latest_ns is None:
             return diagnostics.OK, 'waiting for joint_states', values
-        if self.run_finished:
+        if self.watch.run_finished:
             return diagnostics.OK, 'run finished (plant reports finished)', values
         return diagnostics.OK, 'running', values
 

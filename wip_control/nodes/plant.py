@@ -22,6 +22,8 @@ Start: with ``autostart`` (default, for ``ros2 run``) the plant starts once ``jo
 a subscriber, ``wheel_torque_cmd`` a publisher and every node named in ``wait_for_nodes``
 reports ``ready`` on ``/diagnostics``; it gives up after ``start_timeout`` (exit 1). Bringup
 sets ``autostart:=false`` and calls ``~/start`` (std_srvs/Trigger) once every node is ready.
+The bookkeeping (start gating, lockstep waiting and misses, timing statistics) is
+:mod:`wip_control.core.pacing`; the stepping is :class:`wip_sim.simulator.Simulator`.
 """
 
 from __future__ import annotations
@@ -32,7 +34,6 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
-import numpy as np
 from rclpy.duration import Duration
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -40,6 +41,15 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from wip_control.core.config import PlantConfig
+from wip_control.core.counters import LOCKSTEP_MISSES, OVERRUNS
+from wip_control.core.pacing import (
+    LockstepGate,
+    RealtimeStats,
+    run_summary,
+    RunClock,
+    StartDecision,
+    StartGate,
+)
 from wip_control.ros import codecs, diagnostics, errors, qos, spin
 from wip_control.ros.node import StackNode
 from wip_control.ros.params import extra_spec
@@ -63,7 +73,6 @@ EXTRA = (
                'and step at the cost of a coarser ROS time)'),
 )
 WATCHDOG_PERIOD = 0.02  # s wall: how often lockstep misses and the start are checked
-JITTER_WINDOW = 20000  # realtime ticks kept for the jitter percentiles
 
 
 class PlantNode(StackNode):
@@ -82,14 +91,11 @@ class PlantNode(StackNode):
         self.steps = cfg.sim.steps
         self.lockstep = cfg.sim.pacing == 'lockstep'
         self.autostart = bool(self.params.value('autostart'))
-        self.wait_for = [n for n in self.params.value('wait_for_nodes') if n]
         self.clock_every = int(self.params.value('clock_every_steps'))
         if self.clock_every < 1:
             raise errors.StartupError(f'/wip/plant: clock_every_steps must be >= 1, got '
                                       f'{self.clock_every}')
-        self._clock_codec = codecs.ClockCodec()
-        self._joints = codecs.JointStateCodec()
-        self._odom = codecs.OdometryCodec()
+        self._codecs = (codecs.ClockCodec(), codecs.JointStateCodec(), codecs.OdometryCodec())
         self._torque = codecs.ArrayCodec(WHEEL_TORQUE_LAYOUT)
         self.clock_pub = self.create_publisher(Clock, CLOCK, qos.CLOCK_QOS)
         self.joint_pub = self.create_publisher(JointState, JOINT_STATES, qos.STATE_PUB_QOS)
@@ -97,22 +103,18 @@ class PlantNode(StackNode):
         self.torque_sub = self.create_subscription(Float64MultiArray, WHEEL_TORQUE_CMD,
                                                    self._on_torque, qos.STATE_QOS, raw=True)
         self.create_service(Trigger, '~/start', self._on_start)
-        self._ready_nodes: dict[str, bool] = {}
-        if self.autostart and self.wait_for:
+        self.start_gate = StartGate(list(self.params.value('wait_for_nodes')),
+                                    self.get_namespace(), time.monotonic() + cfg.start_timeout)
+        if self.autostart and self.start_gate.wait_for:
             self.create_subscription(DiagnosticArray, DIAGNOSTICS, self._on_diagnostics,
                                      qos.DIAGNOSTICS_QOS)
         self.started = False
         self.fell = False
-        self.pending_ns: int | None = None  # lockstep: stamp of the state awaiting its torque
+        self.gate = LockstepGate()
         self.state_bytes: tuple[bytes, bytes, bytes] | None = None
-        self.published_at = 0.0
         self.latest_torque: tuple[float, float, int | None] = (0.0, 0.0, None)
-        self.ignored = 0
-        self.t_started = 0.0
-        self.t_finished = 0.0
-        self._late: list[float] = []
-        self._age_ns: list[int] = []
-        self._start_deadline = time.monotonic() + cfg.start_timeout
+        self.clock = RunClock()
+        self.timing = RealtimeStats(cfg.sim.control_period)
         self.every(WATCHDOG_PERIOD, self._watchdog)
         self.tick = self.every(cfg.sim.control_period, self._on_tick)
         self.tick.enabled = False
@@ -128,21 +130,16 @@ class PlantNode(StackNode):
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
-            values = diagnostics.status_values(status)
-            self._ready_nodes[status.name] = values.get('ready') == 'true'
+            self.start_gate.report(status.name,
+                                   diagnostics.status_values(status).get('ready') == 'true')
 
     def _missing_for_start(self) -> list[str]:
-        missing = []
+        graph = []
         if self.joint_pub.get_subscription_count() == 0:
-            missing.append(f'a subscriber of {self.joint_pub.topic_name}')
+            graph.append(f'a subscriber of {self.joint_pub.topic_name}')
         if self.torque_sub.get_publisher_count() == 0:
-            missing.append(f'a publisher of {self.torque_sub.topic_name}')
-        ns = self.get_namespace().rstrip('/')
-        for name in self.wait_for:
-            fqn = name if name.startswith('/') else f'{ns}/{name}'
-            if not self._ready_nodes.get(fqn, False):
-                missing.append(f'{fqn} ready')
-        return missing
+            graph.append(f'a publisher of {self.torque_sub.topic_name}')
+        return self.start_gate.missing(graph)
 
     def _on_start(self, request: Trigger.Request, response: Trigger.Response) -> Any:
         if self.started:
@@ -156,7 +153,7 @@ class PlantNode(StackNode):
 
     def _start(self) -> None:
         self.started = True
-        self.t_started = time.monotonic()
+        self.clock.start(time.monotonic())
         self.get_logger().info('start')
         self._publish_state()
         if not self.lockstep:
@@ -169,42 +166,42 @@ class PlantNode(StackNode):
             return
         now = time.monotonic()
         if not self.started:
-            if not self.autostart:
-                return
-            missing = self._missing_for_start()
-            if not missing:
-                self._start()
-            elif now > self._start_deadline:
-                self.get_logger().error(f'not started after start_timeout = '
-                                        f'{self.cfg.start_timeout} s: waiting for '
-                                        f'{", ".join(missing)}')
-                self.exit_code = 1
-                self.finished = True
+            if self.autostart:
+                self._autostart(now)
             return
-        if self.lockstep and self.pending_ns is not None and \
-                now - self.published_at > self.cfg.lockstep_timeout:
-            self.counters['lockstep_misses'] += 1
+        if self.lockstep and self.gate.missed(now, self.cfg.lockstep_timeout):
+            self.counters[LOCKSTEP_MISSES] += 1
             self.warn_throttled('miss', f'lockstep miss: no {WHEEL_TORQUE_CMD} stamped '
-                                f'{ns_to_s(self.pending_ns):.6f} s within '
+                                f'{ns_to_s(self.gate.pending_ns):.6f} s within '
                                 f'{self.cfg.lockstep_timeout} s; republishing the state '
-                                f'(misses: {self.counters["lockstep_misses"]})')
+                                f'(misses: {self.counters[LOCKSTEP_MISSES]})')
             self._republish_state()
             self.diagnostics_changed()
 
+    def _autostart(self, now: float) -> None:
+        missing = self._missing_for_start()
+        decision = self.start_gate.decide(now, missing)
+        if decision is StartDecision.START:
+            self._start()
+        elif decision is StartDecision.GIVE_UP:
+            self.get_logger().error(f'not started after start_timeout = '
+                                    f'{self.cfg.start_timeout} s: waiting for '
+                                    f'{", ".join(missing)}')
+            self.exit_code = 1
+            self.finished = True
+
     # -- stepping --
     def _publish_state(self) -> None:
-        sim = self.sim
-        t_ns = sim.t_ns
-        x = sim.state
-        data = (self._clock_codec.encode(t_ns), self._joints.encode(t_ns, sim.measurement()),
-                self._odom.encode(t_ns, x[6], x[7], x[0], x[4], x[3]))
+        sim, (clock, joints, odom) = self.sim, self._codecs
+        t_ns, x = sim.t_ns, sim.state
+        data = (clock.encode(t_ns), joints.encode(t_ns, sim.measurement()),
+                odom.encode(t_ns, x[6], x[7], x[0], x[4], x[3]))
         self.state_bytes = data
         if sim.step_index % self.clock_every == 0:
             self.clock_pub.publish(data[0])
         self.joint_pub.publish(data[1])
         self.odom_pub.publish(data[2])
-        self.pending_ns = t_ns
-        self.published_at = time.monotonic()
+        self.gate.published(t_ns, time.monotonic())
         if sim.fallen and not self.fell:
             self.fell = True
             self.get_logger().warning(f'the vehicle fell at t = {sim.t:.4f} s (|tilt| = '
@@ -215,7 +212,7 @@ class PlantNode(StackNode):
             self.clock_pub.publish(self.state_bytes[0])
             self.joint_pub.publish(self.state_bytes[1])
             self.odom_pub.publish(self.state_bytes[2])
-            self.published_at = time.monotonic()
+            self.gate.republished(time.monotonic())
 
     def _advance(self, tau_l: float, tau_r: float) -> None:
         """The torque of the current state is known: step, or end after state N / a fall."""
@@ -226,38 +223,26 @@ class PlantNode(StackNode):
         self._publish_state()
 
     def _on_torque(self, buf: bytes) -> None:
-        try:
-            values = self._torque.decode(buf)
-        except errors.InputError as exc:
-            self.reject(WHEEL_TORQUE_CMD, str(exc))
+        values = self.decode_or_reject(self._torque.decode, buf, WHEEL_TORQUE_CMD)
+        if values is None:
             return
         t_ns = codecs.stamp_ns_of(values)
         if not self.lockstep:
             self.latest_torque = (values[1], values[2], t_ns)
-            return
-        if not self.started or self.finished or t_ns != self.pending_ns:
-            self.ignored += 1  # a repeated answer to a republished state, or a stray one
-            return
-        self.pending_ns = None
-        self._advance(values[1], values[2])
+        elif self.gate.accept(t_ns):  # else a repeated answer to a republished state, a stray
+            self._advance(values[1], values[2])
 
     def _on_tick(self, late: float) -> None:
         if self.finished:
             return
-        self._late.append(late)
-        if late > self.cfg.sim.control_period:
-            self.counters['overruns'] += 1
         tau_l, tau_r, stamp = self.latest_torque
-        if stamp is not None:
-            self._age_ns.append(self.sim.t_ns - stamp)
-        if len(self._late) > JITTER_WINDOW:
-            del self._late[:JITTER_WINDOW // 2]
-            del self._age_ns[:JITTER_WINDOW // 2]
+        if self.timing.tick(late, self.sim.t_ns, stamp):
+            self.counters[OVERRUNS] += 1
         self._advance(tau_l, tau_r)
 
     def _finish(self) -> None:
         self.finished = True
-        self.t_finished = time.monotonic()
+        self.clock.finish(time.monotonic())
         self.tick.enabled = False
         stats = self.run_stats()
         self.get_logger().info('finished: ' + ', '.join(f'{k} = {v}' for k, v in stats.items()))
@@ -267,29 +252,14 @@ class PlantNode(StackNode):
 
     def run_stats(self) -> dict[str, Any]:
         """Steps, wall time, rate, real-time factor and (realtime) jitter and command age."""
-        end = self.t_finished if self.finished else time.monotonic()
-        wall = max(end - self.t_started, 1e-9) if self.started else 0.0
-        steps = self.sim.step_index
-        out: dict[str, Any] = {
-            'step': steps, 'steps_total': self.steps, 'finished': self.finished,
-            'fell': self.fell, 'pacing': self.cfg.sim.pacing, 'wall_s': round(wall, 4),
-            'steps_per_s': round(steps / wall, 1) if wall else 0.0,
-            'rtf': round(self.sim.t / wall, 4) if wall else 0.0,
-        }
-        if not self.lockstep and self._late:
-            late = np.asarray(self._late) * 1e6
-            out.update(jitter_p50_us=round(float(np.percentile(late, 50)), 1),
-                       jitter_p99_us=round(float(np.percentile(late, 99)), 1),
-                       jitter_max_us=round(float(late.max()), 1))
-        if self._age_ns:
-            age = np.asarray(self._age_ns) * 1e-6
-            out.update(cmd_age_p50_ms=round(float(np.percentile(age, 50)), 3),
-                       cmd_age_max_ms=round(float(age.max()), 3))
-        return out
+        return {**run_summary(self.sim.step_index, self.steps, self.finished, self.fell,
+                              self.cfg.sim.pacing, self.clock.wall(time.monotonic()),
+                              self.sim.t),
+                **self.timing.summary()}
 
     def status(self) -> tuple[int, str, dict[str, Any]]:
         stats = self.run_stats()
-        stats['ignored_torques'] = self.ignored
+        stats['ignored_torques'] = self.gate.ignored
         if self.exit_code:
             return diagnostics.ERROR, 'did not start', stats
         if self.fell:
@@ -298,7 +268,7 @@ class PlantNode(StackNode):
             return diagnostics.OK, 'finished', stats
         if not self.started:
             return diagnostics.OK, 'waiting for start', stats
-        if self.counters['lockstep_misses'] or self.counters['overruns']:
+        if self.counters[LOCKSTEP_MISSES] or self.counters[OVERRUNS]:
             return diagnostics.WARN, 'running (misses/overruns)', stats
         return diagnostics.OK, 'running', stats
 

@@ -1,7 +1,9 @@
 """``reference_model``: the finite-horizon LQR reference model (eqs 23-37).
 
 Subscribes ``tilt_reference``; for each sample publishes one ``reference_model``
-(:data:`~wip_control.wire.layouts.REFERENCE_MODEL_LAYOUT`) with the same stamp. The arithmetic is
+(:data:`~wip_control.wire.layouts.REFERENCE_MODEL_LAYOUT`) with the same stamp; a repeated stamp
+gets the identical answer again, an earlier one restarts the model
+(:class:`wip_control.core.pairing.AnswerCache`). The arithmetic is
 :class:`wip_control.core.stack.ReferenceGenerator` and
 :func:`wip_control.core.stack.reference_to_array`.
 Every parameter is read-only: the Riccati tables are computed once at start.
@@ -15,8 +17,9 @@ from typing import Any
 from std_msgs.msg import Float64MultiArray
 
 from wip_control.core.config import ReferenceConfig
+from wip_control.core.pairing import AnswerCache, Arrival
 from wip_control.core.stack import reference_to_array, ReferenceGenerator, TrajectorySample
-from wip_control.ros import codecs, errors, qos, spin
+from wip_control.ros import codecs, qos, spin
 from wip_control.ros.node import StackNode
 from wip_control.wire.layouts import (
     REFERENCE_MODEL,
@@ -37,31 +40,29 @@ class ReferenceNode(StackNode):
         self.pub = self.create_publisher(Float64MultiArray, REFERENCE_MODEL, qos.STATE_PUB_QOS)
         self.sub = self.create_subscription(Float64MultiArray, TILT_REFERENCE, self._on_traj,
                                             qos.STATE_QOS, raw=True)
-        self.last: tuple[int, bytes] | None = None
+        self.answers: AnswerCache[bytes] = AnswerCache()
         self.get_logger().info(f'configuration:\n{self.params.describe()}')
 
     def ready(self) -> bool:
         return self.sub.get_publisher_count() > 0 and self.pub.get_subscription_count() > 0
 
     def _on_traj(self, buf: bytes) -> None:
-        try:
-            values = self._in.decode(buf)
-        except errors.InputError as exc:
-            self.reject(TILT_REFERENCE, str(exc))
+        values = self.decode_or_reject(self._in.decode, buf, TILT_REFERENCE)
+        if values is None:
             return
         t_ns = codecs.stamp_ns_of(values)
-        if self.last is not None:
-            if t_ns == self.last[0]:
-                self.pub.publish(self.last[1])
-                return
-            if t_ns < self.last[0]:
-                self.get_logger().warning('tilt_reference time went back (a new run?): '
-                                          'restarting the reference model')
-                self.core = ReferenceGenerator(self.cfg)
+        arrival = self.answers.arrival(t_ns)
+        if arrival is Arrival.REPEAT:  # a repeated sample: answer it again, identically
+            self.pub.publish(self.answers.answer)
+            return
+        if arrival is Arrival.REWIND:
+            self.get_logger().warning('tilt_reference time went back (a new run?): '
+                                      'restarting the reference model')
+            self.core = ReferenceGenerator(self.cfg)
         sample = TrajectorySample(*values)
         data = self._out.encode(reference_to_array(sample.stamp, self.core.step(sample)))
         self.pub.publish(data)
-        self.last = (t_ns, data)
+        self.answers.store(t_ns, data)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -5,7 +5,9 @@ Subscribes ``joint_states`` and ``cmd_vel``; for every state publishes one ``til
 the AGICT internals and the command it applied, with its ``cmd_stale`` flag). It is the only
 consumer of ``cmd_vel``, so shaping and staleness are decided in one place: a command older than
 ``cmd_timeout`` (sim time, measured from its arrival on this node's ROS clock) is stale and
-ramped to zero by the shaper. The arithmetic is
+ramped to zero by the shaper (:class:`wip_control.core.watchdog.CommandWatchdog`). A repeated
+state stamp gets the identical answer again, an earlier one restarts the generator
+(:class:`wip_control.core.pairing.AnswerCache`). The arithmetic is
 :class:`wip_control.core.stack.TrajectoryGenerator`.
 """
 
@@ -19,8 +21,11 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from wip_control.core.config import TrajectoryConfig
+from wip_control.core.counters import STALE_INPUTS
+from wip_control.core.pairing import AnswerCache, Arrival
 from wip_control.core.stack import TrajectoryGenerator
-from wip_control.ros import codecs, diagnostics, errors, qos, spin
+from wip_control.core.watchdog import CommandWatchdog, Freshness
+from wip_control.ros import codecs, diagnostics, qos, spin
 from wip_control.ros.node import StackNode
 from wip_control.wire.layouts import CMD_VEL, JOINT_STATES, TILT_REFERENCE, TILT_REFERENCE_LAYOUT
 from wip_sim.simulator import ns_to_s
@@ -40,68 +45,60 @@ class TrajectoryNode(StackNode):
                                                   qos.STATE_QOS, raw=True)
         self.cmd_sub = self.create_subscription(Twist, CMD_VEL, self._on_cmd,
                                                 qos.CMD_VEL_QOS)
-        self.cmd: tuple[float, float] | None = None
-        self.cmd_time = 0.0  # sim time of the latest command's arrival, s
-        self.stale = True
-        self.last: tuple[int, bytes] | None = None  # (stamp ns, published bytes)
+        self.cmd_watch = CommandWatchdog(self.cfg.cmd_timeout)  # on this node's sim time
+        self.answers: AnswerCache[bytes] = AnswerCache()
         self.get_logger().info(f'configuration:\n{self.params.describe()}')
 
     def on_config_change(self, cfg: TrajectoryConfig, changed: list[str]) -> None:
         self.cfg = cfg
         self.core.cfg = cfg
+        self.cmd_watch.timeout = cfg.cmd_timeout
         if self.core.shaper is not None:
             self.core.shaper.params = cfg.shaping
 
     def ready(self) -> bool:
-        return self.cmd is not None and self.state_sub.get_publisher_count() > 0 and \
-            self.pub.get_subscription_count() > 0
+        return self.cmd_watch.command is not None and \
+            self.state_sub.get_publisher_count() > 0 and self.pub.get_subscription_count() > 0
 
     def _on_cmd(self, msg: Twist) -> None:
-        try:
-            cmd = codecs.twist_command(msg)
-        except errors.InputError as exc:
-            self.reject(CMD_VEL, str(exc))
-            return
-        first = self.cmd is None
-        self.cmd = cmd
-        self.cmd_time = self._sim_seconds()
-        if first:
-            self.diagnostics_changed()
+        cmd = self.decode_or_reject(codecs.twist_command, msg, CMD_VEL)
+        if cmd is not None and self.cmd_watch.receive(cmd, self._sim_seconds()):
+            self.diagnostics_changed()  # the first command: ready now
 
     def _on_state(self, buf: bytes) -> None:
-        try:
-            t_ns, meas = self._joints.decode(buf)
-        except errors.InputError as exc:
-            self.reject(JOINT_STATES, str(exc))
+        decoded = self.decode_or_reject(self._joints.decode, buf, JOINT_STATES)
+        if decoded is None:
             return
-        if self.last is not None:
-            if t_ns == self.last[0]:  # a republished state: answer it again, identically
-                self.pub.publish(self.last[1])
-                return
-            if t_ns < self.last[0]:
-                self.get_logger().warning('joint_states time went back (a new run?): '
-                                          'restarting the generator')
-                self.core = TrajectoryGenerator(self.cfg)
+        t_ns, meas = decoded
+        arrival = self.answers.arrival(t_ns)
+        if arrival is Arrival.REPEAT:  # a republished state: answer it again, identically
+            self.pub.publish(self.answers.answer)
+            return
+        if arrival is Arrival.REWIND:
+            self.get_logger().warning('joint_states time went back (a new run?): '
+                                      'restarting the generator')
+            self.core = TrajectoryGenerator(self.cfg)
         t = ns_to_s(t_ns)
-        stale = self.cmd is None or t - self.cmd_time > self.cfg.cmd_timeout
-        if stale and not self.stale:
-            self.counters['stale_inputs'] += 1
-            self.get_logger().warning(f'cmd_vel stale (older than {self.cfg.cmd_timeout} s): '
-                                      'ramping the command to zero')
-        elif self.stale and not stale and self.last is not None:
-            self.get_logger().info('cmd_vel fresh again')
-        self.stale = stale
-        v, omega = self.cmd if self.cmd is not None else (0.0, 0.0)
-        sample = self.core.step(t, meas, v, omega, stale)
+        self._log_freshness(self.cmd_watch.check(t))
+        sample = self.core.step(t, meas, *self.cmd_watch.current(), self.cmd_watch.stale)
         data = self._out.encode(sample)
         self.pub.publish(data)
-        self.last = (t_ns, data)
+        self.answers.store(t_ns, data)
+
+    def _log_freshness(self, change: Freshness) -> None:
+        if change is Freshness.BECAME_STALE:
+            self.counters[STALE_INPUTS] += 1
+            self.get_logger().warning(f'cmd_vel stale (older than {self.cfg.cmd_timeout} s): '
+                                      'ramping the command to zero')
+        elif change is Freshness.BECAME_FRESH and self.answers.stamp_ns is not None:
+            self.get_logger().info('cmd_vel fresh again')
 
     def status(self) -> tuple[int, str, dict[str, Any]]:
-        values = {'cmd_received': self.cmd is not None, 'cmd_stale': self.stale}
-        if self.cmd is None:
+        received = self.cmd_watch.command is not None
+        values = {'cmd_received': received, 'cmd_stale': self.cmd_watch.stale}
+        if not received:
             return diagnostics.WARN, 'no cmd_vel received yet', values
-        if self.stale and self.last is not None:
+        if self.cmd_watch.stale and self.answers.stamp_ns is not None:
             return diagnostics.WARN, 'cmd_vel stale: ramping to zero', values
         return diagnostics.OK, 'running', values
 

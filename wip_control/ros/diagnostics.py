@@ -1,4 +1,7 @@
-"""``/diagnostics``: levels, the counters every node reports, message building and reading."""
+"""``/diagnostics``: levels, message building and reading.
+
+The counters every node reports are named once in :mod:`wip_control.core.counters`.
+"""
 
 from __future__ import annotations
 
@@ -11,8 +14,6 @@ OK = 0
 WARN = 1
 ERROR = 2
 LEVEL_NAMES = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR', 3: 'STALE'}
-#: Counters every node reports (the ``values`` of its DiagnosticStatus).
-COUNTERS = ('messages_rejected', 'stale_inputs', 'lockstep_misses', 'overruns')
 
 
 def diagnostic_array(stamp: TimeMsg, name: str, hardware_id: str, level: int, message: str,

@@ -5,13 +5,15 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 import math
 import time
-from typing import Any
+from typing import Any, TypeVar
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from wip_control.ros.diagnostics import COUNTERS, diagnostic_array, OK
+from wip_control.core.counters import COUNTERS, MESSAGES_REJECTED
+from wip_control.ros.diagnostics import diagnostic_array, OK
+from wip_control.ros.errors import InputError
 from wip_control.ros.params import NodeParameters
 from wip_control.ros.qos import DIAGNOSTICS_QOS
 from wip_control.ros.scheduler import Periodic
@@ -19,6 +21,8 @@ from wip_control.wire.layouts import DEFAULT_NAMESPACE
 from wip_sim.simulator import ns_to_s
 
 UNWATCHED_TOPICS = ('/diagnostics', '/rosout', '/parameter_events')
+In = TypeVar('In')
+Out = TypeVar('Out')
 
 
 class StackNode(Node):
@@ -88,8 +92,21 @@ class StackNode(Node):
 
     def reject(self, topic: str, reason: str) -> None:
         """Count a rejected message and log it (first time, then at most every 5 s)."""
-        self.counters['messages_rejected'] += 1
+        self.counters[MESSAGES_REJECTED] += 1
         self.warn_throttled(f'reject:{topic}', f'rejected a message on {topic}: {reason}')
+
+    def decode_or_reject(self, decode: Callable[[In], Out], data: In, topic: str) -> Out | None:
+        """``decode(data)``, or ``None`` when it raises :class:`InputError`.
+
+        The opening of every subscription callback: a message that does not decode (wrong
+        shape, labels, names, non-finite values) is counted and logged by :meth:`reject`, never
+        raised. ``data`` is the raw bytes (``raw=True`` subscriptions) or the message.
+        """
+        try:
+            return decode(data)
+        except InputError as exc:
+            self.reject(topic, str(exc))
+            return None
 
     def warn_throttled(self, key: str, text: str, period: float = 5.0) -> None:
         now = time.monotonic()

@@ -42,6 +42,7 @@ from wip_control.core.config import (
     packaged_config,
     StackConfig,
 )
+from wip_control.core.counters import COUNTERS, OVERRUNS
 from wip_control.core.metrics import compute_metrics, format_table
 from wip_control.tools import graph, processes
 from wip_control.wire.layouts import (
@@ -560,9 +561,7 @@ def run(args: argparse.Namespace, out: Callable[[str], None] = print) -> RunRepo
             for name, fqn in the_run.fqn.items():
                 if fqn in statuses:
                     values = statuses[fqn][2]
-                    report.counters[name] = {k: values.get(k, '0') for k in
-                                             ('messages_rejected', 'stale_inputs',
-                                              'lockstep_misses', 'overruns')}
+                    report.counters[name] = {k: values.get(k, '0') for k in COUNTERS}
             raw = collector.raw
             collector.close()
         else:
@@ -609,13 +608,13 @@ def format_summary(report: RunReport, name: str) -> str:
                 f'real-time factor {p.get("rtf", "?")}')
         if 'jitter_p50_us' in p:
             line += (f'; period jitter p50 {p["jitter_p50_us"]} us, p99 {p["jitter_p99_us"]} us'
-                     f', overruns {p.get("overruns", "0")}')
+                     f', overruns {p.get(OVERRUNS, "0")}')
         if 'cmd_age_p50_ms' in p:
             line += f'; command age p50 {p["cmd_age_p50_ms"]} ms, max {p["cmd_age_max_ms"]} ms'
         lines.append(line)
     if report.counters:
         totals = {k: sum(int(c.get(k, '0') or 0) for c in report.counters.values())
-                  for k in ('messages_rejected', 'stale_inputs', 'lockstep_misses', 'overruns')}
+                  for k in COUNTERS}
         lines.append('counters: ' + ', '.join(f'{k} {v}' for k, v in totals.items()))
     if report.cpu and report.steps:
         lines.append('CPU per step (us): ' + ', '.join(
