@@ -63,7 +63,7 @@ def graph_run(workdir: Path, label: str, period: float, duration: float, mode: s
     result = {k: float(plant[k]) for k in ('steps_per_s', 'rtf', 'jitter_p50_us',
                                            'jitter_p99_us', 'jitter_max_us', 'cmd_age_p50_ms',
                                            'cmd_age_max_ms') if k in plant}
-    result['overruns'] = int(plant.get(OVERRUNS, 0))
+    result[OVERRUNS] = int(plant.get(OVERRUNS, 0))
     result['misses'] = int(plant.get(LOCKSTEP_MISSES, 0))
     steps = summary['steps'] or 1
     cpu = summary.get('cpu_s', {})
@@ -121,7 +121,7 @@ def main(argv: list[str] | None = None) -> int:
                   f'{rec["steps_per_s"] / plain["steps_per_s"]:.2f}')
         print()
         print(f'{"realtime run":28s} {"jitter p50 us":>13s} {"p99 us":>8s} {"max us":>8s} '
-              f'{"overruns":>8s} {"RTF":>6s} {"cmd age p50/max ms":>19s}')
+              f'{OVERRUNS:>8s} {"RTF":>6s} {"cmd age p50/max ms":>19s}')
         for hz in (500, 1000):
             res = graph_run(work, f'realtime {hz}', 1.0 / hz, args.duration, mode='realtime')
             name = f'realtime {hz} Hz, events'
@@ -130,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             print(f'{name:28s} {res.get("jitter_p50_us", 0):13.0f} '
                   f'{res.get("jitter_p99_us", 0):8.0f} {res.get("jitter_max_us", 0):8.0f} '
-                  f'{res["overruns"]:8d} {res["rtf"]:6.3f} '
+                  f'{res[OVERRUNS]:8d} {res["rtf"]:6.3f} '
                   f'{res.get("cmd_age_p50_ms", 0):9.2f}/{res.get("cmd_age_max_ms", 0):.2f}')
     print(f'\nload {os.getloadavg()[0]:.2f} at the end ({time.strftime("%H:%M:%S")})')
     return 0
