@@ -4,16 +4,29 @@ import math
 
 import pytest
 
-from wip_control.core.gates import PlausibilityParams, Stamp, StampGate, StateGate
+from wip_control.core.gates import (
+    JointStateGate,
+    PlausibilityParams,
+    Stamp,
+    StampGate,
+    StateGate,
+)
 from wip_sim.kinematics import Measurement
 
 MS = 1_000_000
 
 
+def accept(gate: StampGate, t_ns: int, clock_ns: int = 0) -> Stamp:
+    verdict = gate.check(t_ns, clock_ns)
+    if verdict is Stamp.NEW:
+        gate.commit(t_ns)
+    return verdict
+
+
 def test_stamps_must_advance_and_a_repeat_is_recognised():
     gate = StampGate(horizon_ns=100 * MS)
-    assert gate.check(0) is Stamp.NEW
-    assert gate.check(1 * MS) is Stamp.NEW
+    assert accept(gate, 0) is Stamp.NEW
+    assert accept(gate, 1 * MS) is Stamp.NEW
     assert gate.check(1 * MS) is Stamp.REPEAT
     assert gate.check(0) is Stamp.PAST  # time going back is rejected, never a restart
     assert gate.last_ns == 1 * MS and gate.rejected_past == 1
@@ -21,10 +34,10 @@ def test_stamps_must_advance_and_a_repeat_is_recognised():
 
 def test_a_stamp_too_far_ahead_is_rejected_and_does_not_move_the_gate():
     gate = StampGate(horizon_ns=100 * MS)
-    gate.check(5 * MS)
+    accept(gate, 5 * MS)
     assert gate.check(5 * MS + 10_000 * MS) is Stamp.FUTURE  # +10 s
     assert gate.check(10**6 * 10**9) is Stamp.FUTURE  # +1e6 s
-    assert gate.check(6 * MS) is Stamp.NEW  # the real stream goes on
+    assert accept(gate, 6 * MS) is Stamp.NEW  # the real stream goes on
     assert gate.rejected_future == 2
 
 
@@ -36,7 +49,7 @@ def test_the_first_stamp_is_bounded_by_the_clock():
 
 def test_reset_is_the_only_way_back():
     gate = StampGate(horizon_ns=100 * MS)
-    gate.check(50 * MS)
+    accept(gate, 50 * MS)
     assert gate.check(0) is Stamp.PAST
     gate.reset()
     assert gate.check(0) is Stamp.NEW
@@ -62,6 +75,7 @@ def test_states_beyond_the_bounds_are_rejected_with_a_reason(kw):
 def test_a_jump_the_vehicle_cannot_make_in_the_elapsed_time_is_rejected():
     gate = StateGate(PlausibilityParams(tilt_rate_max=20.0, wheel_rate_max=200.0))
     assert gate.check(0, meas(tilt=0.0)) is None
+    gate.commit(0, meas(tilt=0.0))
     assert 'tilt moved' in gate.check(1 * MS, meas(tilt=1.3))  # 1300 rad/s
     assert 'wheel_pos_l moved' in gate.check(1 * MS, meas(wheel_pos_l=5.0))
     # the same change is believable when enough time has passed: 1.3 rad in 0.1 s = 13 rad/s
@@ -73,6 +87,7 @@ def test_a_real_motion_at_the_rate_limit_passes():
     tilt = 0.0
     for k in range(50):
         assert gate.check(k * MS, meas(tilt=tilt, tilt_rate=19.9)) is None
+        gate.commit(k * MS, meas(tilt=tilt, tilt_rate=19.9))
         tilt += 19.9e-3
 
 
@@ -81,3 +96,19 @@ def test_plausibility_limits_are_validated():
         PlausibilityParams(tilt_max=math.pi / 2)
     with pytest.raises(ValueError, match='wheel_rate_max'):
         PlausibilityParams(wheel_rate_max=math.inf)
+
+
+def test_joint_state_gate_admits_new_states_and_identical_repeats_only():
+    gate = JointStateGate(100 * MS, PlausibilityParams())
+    assert gate.admit(0, meas()) is None
+    assert gate.admit(1 * MS, meas(tilt=0.001)) is None
+    assert gate.admit(1 * MS, meas(tilt=0.001)) is None  # lockstep republished it
+    assert 'different state' in gate.admit(1 * MS, meas(tilt=0.002))  # somebody else's
+    assert 'before the last accepted' in gate.admit(0, meas())  # stamp 0: never a restart
+    assert 'ahead' in gate.admit(10**15, meas(tilt=0.001))
+    assert 'tilt moved' in gate.admit(2 * MS, meas(tilt=1.3))
+    # a rejected state moves nothing: the real next state is still accepted
+    assert gate.admit(2 * MS, meas(tilt=0.002)) is None
+    assert gate.rejected == 4
+    gate.reset()
+    assert gate.admit(0, meas()) is None

@@ -56,7 +56,7 @@ class StampGate:
         self.rejected_future = 0
 
     def check(self, t_ns: int, clock_ns: int = 0) -> Stamp:
-        """Verdict for stamp ``t_ns``; a NEW stamp becomes the last accepted one."""
+        """Verdict for stamp ``t_ns`` (rejections are counted); :meth:`commit` accepts it."""
         last = self.last_ns
         if last is not None:
             if t_ns == last:
@@ -68,8 +68,11 @@ class StampGate:
         if t_ns - reference > self.horizon_ns:
             self.rejected_future += 1
             return Stamp.FUTURE
-        self.last_ns = t_ns
         return Stamp.NEW
+
+    def commit(self, t_ns: int) -> None:
+        """Accept ``t_ns`` (a NEW stamp whose message passed every other check)."""
+        self.last_ns = t_ns
 
     def reset(self) -> None:
         """Forget the last stamp (an explicit new-run event, never a stamp going back)."""
@@ -126,14 +129,15 @@ class StateGate:
         self.rejected = 0
 
     def check(self, t_ns: int, m: Measurement) -> str | None:
-        """``None`` if ``m`` at ``t_ns`` is believable (it becomes the reference for the next
-        one), else the reason it is not (counted)."""
+        """``None`` if ``m`` at ``t_ns`` is believable, else the reason it is not (counted);
+        :meth:`commit` makes a believed state the reference for the next one."""
         reason = self._bounds(m) or self._jump(t_ns, m)
         if reason is not None:
             self.rejected += 1
-            return reason
+        return reason
+
+    def commit(self, t_ns: int, m: Measurement) -> None:
         self.last = (t_ns, m)
-        return None
 
     def reset(self) -> None:
         """Forget the reference state (an explicit reset of the vehicle)."""
@@ -175,3 +179,46 @@ class StateGate:
                 return (f'{name} moved {change:.4g} in {dt:.4g} s: faster than this vehicle '
                         f'can ({rate} per s)')
         return None
+
+
+class JointStateGate:
+    """Both gates for one consumer of ``joint_states``: :meth:`admit` says whether to use it.
+
+    A NEW stamp must pass the plausibility gate; a REPEAT is admitted only when it is the very
+    state already accepted (lockstep republishes identical states: a different state under a
+    known stamp comes from somebody else).
+    """
+
+    def __init__(self, horizon_ns: int, params: PlausibilityParams) -> None:
+        self.stamps = StampGate(horizon_ns)
+        self.states = StateGate(params)
+
+    def admit(self, t_ns: int, m: Measurement, clock_ns: int = 0) -> str | None:
+        """``None`` to use the state (new, or an identical repeat), else why not."""
+        verdict = self.stamps.check(t_ns, clock_ns)
+        if verdict is Stamp.PAST:
+            return (f'stamp {t_ns * 1e-9:.9f} s is before the last accepted '
+                    f'{self.stamps.last_ns * 1e-9:.9f} s (time never goes back within a run)')
+        if verdict is Stamp.FUTURE:
+            return (f'stamp {t_ns * 1e-9:.9f} s is more than '
+                    f'{self.stamps.horizon_ns * 1e-9:g} s ahead')
+        if verdict is Stamp.REPEAT:
+            last = self.states.last
+            if last is not None and last[1] != m:
+                self.states.rejected += 1
+                return 'a different state under an already accepted stamp'
+            return None
+        reason = self.states.check(t_ns, m)
+        if reason is None:
+            self.stamps.commit(t_ns)
+            self.states.commit(t_ns, m)
+        return reason
+
+    @property
+    def rejected(self) -> int:
+        return self.stamps.rejected_past + self.stamps.rejected_future + self.states.rejected
+
+    def reset(self) -> None:
+        """An explicit reset of the vehicle (new run): forget stamps and the reference state."""
+        self.stamps.reset()
+        self.states.reset()
