@@ -19,28 +19,25 @@ import math
 
 import numpy as np
 
+from wip_sim.fields import check_fields, HALF_PI, param
+
 
 @dataclass(frozen=True)
 class Sinusoid:
     """``amplitude * sin(frequency * t + phase)``; amplitude in the unit of the channel."""
 
-    amplitude: float = 0.0
-    frequency: float = 0.0  # rad/s
-    phase: float = 0.0      # rad
+    amplitude: float = param(0.0, unit='channel unit (N*m or N)')
+    frequency: float = param(0.0, unit='rad/s')
+    phase: float = param(0.0, unit='rad')
 
     def __post_init__(self) -> None:
-        for name in ('amplitude', 'frequency', 'phase'):
-            value = getattr(self, name)
-            if not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ValueError(f'disturbance {name} must be a finite number, got {value!r}')
+        check_fields(self, 'disturbance')
 
     def __call__(self, t: float) -> float:
         if self.amplitude == 0.0:
             return 0.0
         return self.amplitude * math.sin(self.frequency * t + self.phase)
 
-
-HALF_PI = 0.5 * math.pi
 
 
 @dataclass(frozen=True)
@@ -54,12 +51,10 @@ class DisturbanceParams:
     d_v2: Sinusoid = field(default_factory=lambda: Sinusoid(0.3, 0.5, 0.0))      # 0.3 sin t/2
     d_v3: Sinusoid = field(default_factory=lambda: Sinusoid(0.3, 1.0, 0.0))      # 0.3 sin t
     d_alpha: Sinusoid = field(default_factory=lambda: Sinusoid(0.5, 1.0, 0.0))   # 0.5 sin t
-    scale: float = 1.0
+    scale: float = param(1.0, unit='1', lo=0.0)
 
     def __post_init__(self) -> None:
-        if not isinstance(self.scale, (int, float)) or not math.isfinite(self.scale) \
-                or self.scale < 0.0:
-            raise ValueError(f'disturbance.scale must be finite and >= 0, got {self.scale!r}')
+        check_fields(self, 'disturbance')
 
     @cached_property
     def terms(self) -> tuple[tuple[float, float, float], ...]:

@@ -13,22 +13,20 @@ Inputs: ``tau1 = d (tau_r - tau_l) / (2 R)`` (yaw moment, N*m) and ``tau2 = (tau
 from __future__ import annotations
 
 from dataclasses import dataclass
-import math
 from typing import NamedTuple
+
+from wip_sim.fields import check_fields, param
 
 
 @dataclass(frozen=True)
 class Geometry:
     """Wheel radius ``R`` and track width ``d`` (m), the only vehicle data kinematics needs."""
 
-    R: float = 0.5
-    d: float = 1.0
+    R: float = param(0.5, unit='m', lo=0.0, lo_open=True)
+    d: float = param(1.0, unit='m', lo=0.0, lo_open=True)
 
     def __post_init__(self) -> None:
-        for name in ('R', 'd'):
-            value = getattr(self, name)
-            if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-                raise ValueError(f'geometry.{name} must be finite and > 0, got {value!r}')
+        check_fields(self, 'geometry')
 
 
 def generalized_from_wheel_torques(tau_l: float, tau_r: float,

@@ -37,6 +37,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from wip_sim.fields import check_fields, param
+
 GRAVITY = 9.81  # m/s^2; the paper does not print g, 9.81 is the usual value.
 
 
@@ -66,27 +68,18 @@ class VehicleParams:
         ``'printed'`` (eq 17 as printed) or ``'physical'`` (I_M and I_w swapped in d11, d22).
     """
 
-    M: float = 15.0
-    m: float = 2.0
-    I_w: float = 1.0
-    I_M: float = 20.0
-    L: float = 1.0
-    d: float = 1.0
-    R: float = 0.5
-    g: float = GRAVITY
-    inertia_convention: str = 'printed'
+    M: float = param(15.0, unit='kg', lo=0.0, lo_open=True)
+    m: float = param(2.0, unit='kg', lo=0.0, lo_open=True)
+    I_w: float = param(1.0, unit='kg*m^2', lo=0.0, lo_open=True)
+    I_M: float = param(20.0, unit='kg*m^2', lo=0.0, lo_open=True)
+    L: float = param(1.0, unit='m', lo=0.0, lo_open=True)
+    d: float = param(1.0, unit='m', lo=0.0, lo_open=True)
+    R: float = param(0.5, unit='m', lo=0.0, lo_open=True)
+    g: float = param(GRAVITY, unit='m/s^2', lo=0.0, lo_open=True)
+    inertia_convention: str = param('printed', unit='', choices=('printed', 'physical'))
 
     def __post_init__(self) -> None:
-        for name in ('M', 'm', 'I_w', 'I_M', 'L', 'd', 'R', 'g'):
-            value = getattr(self, name)
-            if not isinstance(value, (int, float)) or isinstance(value, bool):
-                raise ValueError(f'vehicle.{name} must be a number, got {value!r}')
-            if not math.isfinite(value) or value <= 0.0:
-                raise ValueError(f'vehicle.{name} must be finite and > 0, got {value!r}')
-        if self.inertia_convention not in ('printed', 'physical'):
-            raise ValueError(
-                "vehicle.inertia_convention must be 'printed' or 'physical', "
-                f'got {self.inertia_convention!r}')
+        check_fields(self, 'vehicle')
 
     @cached_property
     def constants(self) -> tuple[float, float, float, float, float, float]:

@@ -8,9 +8,9 @@ the in-process loop and the node graph see bit-identical times.
 from __future__ import annotations
 
 from dataclasses import dataclass
-import math
 
 from wip_sim.disturbances import DisturbanceParams
+from wip_sim.fields import check_fields, HALF_PI, param
 from wip_sim.integrate import plant_step
 from wip_sim.kinematics import generalized_from_wheel_torques, Geometry, measure, Measurement
 from wip_sim.model import STATE_SIZE, VehicleParams
@@ -32,22 +32,17 @@ def s_to_ns(t: float) -> int:
 class InitialState:
     """Initial plant state (Section VI: yaw -3 rad, v 0.084 m/s, everything else 0)."""
 
-    yaw: float = -3.0
-    s: float = 0.0
-    tilt: float = 0.0
-    omega: float = 0.0
-    v: float = 0.084
-    tilt_rate: float = 0.0
-    x: float = 0.0
-    y: float = 0.0
+    yaw: float = param(-3.0, unit='rad')
+    s: float = param(0.0, unit='m')
+    tilt: float = param(0.0, unit='rad', lo=-HALF_PI, hi=HALF_PI, lo_open=True, hi_open=True)
+    omega: float = param(0.0, unit='rad/s')
+    v: float = param(0.084, unit='m/s')
+    tilt_rate: float = param(0.0, unit='rad/s')
+    x: float = param(0.0, unit='m')
+    y: float = param(0.0, unit='m')
 
     def __post_init__(self) -> None:
-        for name in ('yaw', 's', 'tilt', 'omega', 'v', 'tilt_rate', 'x', 'y'):
-            v = getattr(self, name)
-            if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
-                raise ValueError(f'initial.{name} must be a finite number, got {v!r}')
-        if abs(self.tilt) >= math.pi / 2:
-            raise ValueError(f'initial.tilt must be within (-pi/2, pi/2), got {self.tilt!r}')
+        check_fields(self, 'initial')
 
     def vector(self) -> list[float]:
         return [self.yaw, self.s, self.tilt, self.omega, self.v, self.tilt_rate, self.x, self.y]
@@ -73,36 +68,18 @@ class SimParams:
         RK4 step of the continuous closed-loop form (0: use ``control_period``), s.
     """
 
-    control_period: float = 1e-3
-    substeps: int = 1
-    duration: float = 5.0
-    pacing: str = 'lockstep'
-    fall_tilt: float = 1.2
-    continuous_step: float = 0.0
+    control_period: float = param(1e-3, unit='s', lo=1e-5, hi=0.1)
+    substeps: int = param(1, unit='1', lo=1, hi=1000)
+    duration: float = param(5.0, unit='s', lo=0.0, lo_open=True)
+    pacing: str = param('lockstep', unit='', choices=PACING)
+    fall_tilt: float = param(1.2, unit='rad', lo=0.0, hi=HALF_PI, lo_open=True, hi_open=True)
+    continuous_step: float = param(0.0, unit='s', lo=0.0)
 
     def __post_init__(self) -> None:
-        if not isinstance(self.control_period, (int, float)) or \
-                not 1e-5 <= self.control_period <= 0.1:
-            raise ValueError('sim.control_period must be in [1e-5, 0.1] s, '
-                             f'got {self.control_period!r}')
+        check_fields(self, 'sim')
         if abs(self.control_period * 1e9 - round(self.control_period * 1e9)) > 1e-3:
             raise ValueError('sim.control_period must be a whole number of nanoseconds, '
                              f'got {self.control_period!r}')
-        if not isinstance(self.substeps, int) or isinstance(self.substeps, bool) \
-                or self.substeps < 1:
-            raise ValueError(f'sim.substeps must be an integer >= 1, got {self.substeps!r}')
-        if not isinstance(self.duration, (int, float)) or not math.isfinite(self.duration) \
-                or self.duration <= 0.0:
-            raise ValueError(f'sim.duration must be finite and > 0, got {self.duration!r}')
-        if self.pacing not in PACING:
-            raise ValueError(f'sim.pacing must be one of {PACING}, got {self.pacing!r}')
-        if not isinstance(self.fall_tilt, (int, float)) or \
-                not 0.0 < self.fall_tilt < math.pi / 2:
-            raise ValueError(f'sim.fall_tilt must be in (0, pi/2), got {self.fall_tilt!r}')
-        if not isinstance(self.continuous_step, (int, float)) or self.continuous_step < 0.0 \
-                or not math.isfinite(self.continuous_step):
-            raise ValueError('sim.continuous_step must be finite and >= 0, '
-                             f'got {self.continuous_step!r}')
 
     @property
     def period_ns(self) -> int:

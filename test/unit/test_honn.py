@@ -75,7 +75,7 @@ def test_initial_weights_are_seeded_with_the_printed_magnitude():
 @pytest.mark.parametrize('kwargs, match', [
     ({'neurons': 0}, 'agict.neurons'),
     ({'input_scale': (1.0, 1.0)}, 'agict.input_scale must be a list of 6'),
-    ({'k1': -1.0}, r'agict\.k1 must be > 0'),
+    ({'k1': -1.0}, r'agict\.k1 must be finite and > 0'),
     ({'law': 'other'}, 'agict.law'),
 ])
 def test_bad_agict_parameters_are_rejected_naming_the_field(kwargs, match):

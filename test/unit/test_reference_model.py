@@ -136,7 +136,7 @@ def test_hermite_table_matches_the_ode_solution_between_grid_points():
 
 @pytest.mark.parametrize('kwargs, match', [
     ({'q': (5.0,)}, r'lqr\.q must be a list of 2'),
-    ({'M_d': (15.0, -1.0)}, r'lqr\.M_d\[1\] must be > 0'),
+    ({'M_d': (15.0, -1.0)}, r'lqr\.M_d\[1\] must be finite and > 0'),
     ({'tf': 0.0}, r'lqr\.tf - lqr\.t0 must be finite and > 0'),
     ({'after_tf': 'hold'}, r'lqr\.after_tf'),
 ])

@@ -37,22 +37,9 @@ from typing import NamedTuple
 import numpy as np
 
 from wip_control.core.reference_model import ReferenceSample
+from wip_sim.fields import check_fields, param
 
 SWITCHING = ('sign', 'tanh', 'sat')
-
-
-def _vector(name: str, value: object, n: int, minimum: float, strict: bool) -> tuple:
-    if not isinstance(value, (list, tuple)) or len(value) != n:
-        raise ValueError(f'{name} must be a list of {n} numbers, got {value!r}')
-    out = []
-    for i, v in enumerate(value):
-        if not isinstance(v, (int, float)) or isinstance(v, bool) or math.isnan(v):
-            raise ValueError(f'{name}[{i}] must be a number, got {v!r}')
-        if (strict and v <= minimum) or (not strict and v < minimum):
-            raise ValueError(f'{name}[{i}] must be {">" if strict else ">="} {minimum}, '
-                             f'got {v!r}')
-        out.append(float(v))
-    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -82,36 +69,23 @@ class AdaptiveParams:
         Upper bound of every ``Theta_hat`` element (inf: off).
     """
 
-    K: tuple[float, float] = (40.0, 50.0)
-    gamma_theta: tuple[float, float, float, float] = (2.0, 2.0, 2.0, 2.0)
-    theta0: tuple[float, float, float, float] = (0.27, 0.28, 0.16, 0.25)
-    gamma_z: tuple[float, float] = (0.5, 0.5)
-    switching: str = 'tanh'
-    boundary_width: float = 3e-3
-    theta_deadzone: float = 0.0
-    theta_leakage: float = 0.0
-    theta_max: float = math.inf
+    K: tuple[float, float] = param((40.0, 50.0), unit='N*m', length=2, lo=0.0, lo_open=True)
+    gamma_theta: tuple[float, float, float, float] = param(
+        (2.0, 2.0, 2.0, 2.0), unit='1', length=4, lo=0.0, lo_open=True)
+    theta0: tuple[float, float, float, float] = param(
+        (0.27, 0.28, 0.16, 0.25), unit='1', length=4, lo=0.0)
+    gamma_z: tuple[float, float] = param((0.5, 0.5), unit='1/s', length=2, lo=0.0, lo_open=True)
+    switching: str = param('tanh', unit='', choices=SWITCHING)
+    boundary_width: float = param(3e-3, unit='rad/s', lo=0.0)
+    theta_deadzone: float = param(0.0, unit='rad/s', lo=0.0)
+    theta_leakage: float = param(0.0, unit='1/s', lo=0.0)
+    theta_max: float = param(math.inf, unit='1', lo=0.0, lo_open=True, inf='off')
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, 'K', _vector('adaptive.K', self.K, 2, 0.0, True))
-        object.__setattr__(self, 'gamma_theta',
-                           _vector('adaptive.gamma_theta', self.gamma_theta, 4, 0.0, True))
-        object.__setattr__(self, 'theta0', _vector('adaptive.theta0', self.theta0, 4, 0.0, False))
-        object.__setattr__(self, 'gamma_z',
-                           _vector('adaptive.gamma_z', self.gamma_z, 2, 0.0, True))
-        if self.switching not in SWITCHING:
-            raise ValueError(f'adaptive.switching must be one of {SWITCHING}, '
-                             f'got {self.switching!r}')
-        for name in ('boundary_width', 'theta_deadzone', 'theta_leakage'):
-            v = getattr(self, name)
-            if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0.0:
-                raise ValueError(f'adaptive.{name} must be finite and >= 0, got {v!r}')
+        check_fields(self, 'adaptive')
         if self.switching != 'sign' and self.boundary_width <= 0.0:
             raise ValueError('adaptive.boundary_width must be > 0 with switching '
                              f'{self.switching!r}')
-        if not isinstance(self.theta_max, (int, float)) or math.isnan(self.theta_max) \
-                or self.theta_max <= 0.0:
-            raise ValueError(f'adaptive.theta_max must be > 0, got {self.theta_max!r}')
 
 
 def switch(z: float, mode: str, eps: float) -> float:

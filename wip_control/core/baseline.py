@@ -20,10 +20,10 @@ disturbance term and its ``tau2`` has ``d2``, ``d3``: ``compensate_disturbance``
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-import math
 from typing import NamedTuple
 
 from wip_sim.disturbances import DisturbanceParams, generalized_disturbance
+from wip_sim.fields import check_fields, param
 from wip_sim.model import coefficients, VehicleParams
 
 
@@ -47,27 +47,17 @@ class BaselineParams:
         The controller's disturbance model.
     """
 
-    k11: float = 12.0
-    k12: float = 12.0
-    k31: float = 12.0
-    k32: float = 12.0
-    model_error: float = 0.0
+    k11: float = param(12.0, unit='N*m*s/rad', lo=0.0)
+    k12: float = param(12.0, unit='N*m/rad', lo=0.0)
+    k31: float = param(12.0, unit='N*m*s/rad', lo=0.0)
+    k32: float = param(12.0, unit='N*m/rad', lo=0.0)
+    model_error: float = param(0.0, unit='1', lo=-1.0, lo_open=True)
     model: VehicleParams = field(default_factory=VehicleParams)
-    compensate_disturbance: bool = True
+    compensate_disturbance: bool = param(True, unit='')
     disturbance: DisturbanceParams = field(default_factory=DisturbanceParams)
 
     def __post_init__(self) -> None:
-        for name in ('k11', 'k12', 'k31', 'k32'):
-            v = getattr(self, name)
-            if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0.0:
-                raise ValueError(f'baseline.{name} must be finite and >= 0, got {v!r}')
-        if not isinstance(self.model_error, (int, float)) or not math.isfinite(self.model_error) \
-                or self.model_error <= -1.0:
-            raise ValueError(f'baseline.model_error must be finite and > -1, '
-                             f'got {self.model_error!r}')
-        if not isinstance(self.compensate_disturbance, bool):
-            raise ValueError('baseline.compensate_disturbance must be a bool, '
-                             f'got {self.compensate_disturbance!r}')
+        check_fields(self, 'baseline')
 
     @property
     def controller_model(self) -> VehicleParams:

@@ -17,23 +17,13 @@ A stale command (older than the timeout) is replaced by zero and ramped down wit
 from __future__ import annotations
 
 from dataclasses import dataclass
-import math
 from typing import NamedTuple
 
 import numpy as np
 
+from wip_sim.fields import check_fields, param
+
 INTERPOLATION = ('step', 'linear')
-
-
-def _finite_list(name: str, value: object) -> tuple[float, ...]:
-    if not isinstance(value, (list, tuple)) or len(value) == 0:
-        raise ValueError(f'{name} must be a non-empty list of numbers, got {value!r}')
-    out = []
-    for i, v in enumerate(value):
-        if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
-            raise ValueError(f'{name}[{i}] must be a finite number, got {v!r}')
-        out.append(float(v))
-    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -43,26 +33,19 @@ class CommandProfile:
     Section VI: ``v = 0`` and ``omega = -0.05 rad/s`` (the desired yaw ``-0.05 t``) from t = 0.
     """
 
-    times: tuple[float, ...] = (0.0,)
-    v: tuple[float, ...] = (0.0,)
-    omega: tuple[float, ...] = (-0.05,)
-    interpolation: str = 'step'
+    times: tuple[float, ...] = param((0.0,), unit='s', min_length=1)
+    v: tuple[float, ...] = param((0.0,), unit='m/s', min_length=1)
+    omega: tuple[float, ...] = param((-0.05,), unit='rad/s', min_length=1)
+    interpolation: str = param('step', unit='', choices=INTERPOLATION)
 
     def __post_init__(self) -> None:
-        times = _finite_list('profile.times', self.times)
-        v = _finite_list('profile.v', self.v)
-        omega = _finite_list('profile.omega', self.omega)
-        if not (len(times) == len(v) == len(omega)):
+        check_fields(self, 'profile')
+        times = self.times
+        if not (len(times) == len(self.v) == len(self.omega)):
             raise ValueError('profile.times, profile.v and profile.omega must have the same '
-                             f'length, got {len(times)}, {len(v)}, {len(omega)}')
+                             f'length, got {len(times)}, {len(self.v)}, {len(self.omega)}')
         if any(b <= a for a, b in zip(times, times[1:])):
             raise ValueError(f'profile.times must be strictly increasing, got {times}')
-        if self.interpolation not in INTERPOLATION:
-            raise ValueError(f'profile.interpolation must be one of {INTERPOLATION}, '
-                             f'got {self.interpolation!r}')
-        object.__setattr__(self, 'times', times)
-        object.__setattr__(self, 'v', v)
-        object.__setattr__(self, 'omega', omega)
 
     def __call__(self, t: float) -> tuple[float, float]:
         """Commanded ``(v, omega)`` at time ``t``."""
@@ -99,22 +82,15 @@ class ShapingParams:
         Initial desired yaw ``zeta1d(0)``, rad (paper: 0, desired yaw ``-0.05 t``).
     """
 
-    enabled: bool = False
-    time_constant: float = 0.1
-    accel_limit: float = 0.3
-    yaw_accel_limit: float = 0.5
-    stale_accel: float = 0.5
-    yaw0: float = 0.0
+    enabled: bool = param(False, unit='')
+    time_constant: float = param(0.1, unit='s', lo=0.0, lo_open=True)
+    accel_limit: float = param(0.3, unit='m/s^2', lo=0.0, lo_open=True)
+    yaw_accel_limit: float = param(0.5, unit='rad/s^2', lo=0.0, lo_open=True)
+    stale_accel: float = param(0.5, unit='m/s^2', lo=0.0, lo_open=True)
+    yaw0: float = param(0.0, unit='rad')
 
     def __post_init__(self) -> None:
-        if not isinstance(self.enabled, bool):
-            raise ValueError(f'shaping.enabled must be a bool, got {self.enabled!r}')
-        for name in ('time_constant', 'accel_limit', 'yaw_accel_limit', 'stale_accel'):
-            v = getattr(self, name)
-            if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0.0:
-                raise ValueError(f'shaping.{name} must be finite and > 0, got {v!r}')
-        if not isinstance(self.yaw0, (int, float)) or not math.isfinite(self.yaw0):
-            raise ValueError(f'shaping.yaw0 must be a finite number, got {self.yaw0!r}')
+        check_fields(self, 'shaping')
 
 
 class DesiredMotion(NamedTuple):

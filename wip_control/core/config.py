@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-import math
 from pathlib import Path
 import re
 from typing import Any
@@ -30,6 +29,7 @@ from wip_control.core.honn import AGICTParams
 from wip_control.core.reference_model import LQRParams
 from wip_control.core.safety import SafetyParams
 from wip_sim.disturbances import DisturbanceParams
+from wip_sim.fields import check_fields, FieldSpec, param, spec_of
 from wip_sim.kinematics import Geometry
 from wip_sim.model import VehicleParams
 from wip_sim.simulator import InitialState, SimParams
@@ -56,14 +56,11 @@ class PlantConfig:
     disturbance: DisturbanceParams = field(default_factory=DisturbanceParams)
     initial: InitialState = field(default_factory=InitialState)
     sim: SimParams = field(default_factory=SimParams)
-    lockstep_timeout: float = 1.0
-    start_timeout: float = 30.0
+    lockstep_timeout: float = param(1.0, unit='s', lo=0.0, lo_open=True)
+    start_timeout: float = param(30.0, unit='s', lo=0.0, lo_open=True)
 
     def __post_init__(self) -> None:
-        for name in ('lockstep_timeout', 'start_timeout'):
-            v = getattr(self, name)
-            if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0.0:
-                raise ValueError(f'{name} must be finite and > 0, got {v!r}')
+        check_fields(self, '')
 
 
 @dataclass(frozen=True)
@@ -79,12 +76,10 @@ class TrajectoryConfig:
     agict: AGICTParams = field(default_factory=AGICTParams)
     shaping: ShapingParams = field(default_factory=ShapingParams)
     geometry: Geometry = field(default_factory=Geometry)
-    cmd_timeout: float = 0.5
+    cmd_timeout: float = param(0.5, unit='s', lo=0.0, lo_open=True)
 
     def __post_init__(self) -> None:
-        if not isinstance(self.cmd_timeout, (int, float)) or not math.isfinite(self.cmd_timeout) \
-                or self.cmd_timeout <= 0.0:
-            raise ValueError(f'cmd_timeout must be finite and > 0, got {self.cmd_timeout!r}')
+        check_fields(self, '')
 
 
 @dataclass(frozen=True)
@@ -123,13 +118,10 @@ class CommandConfig:
     """
 
     profile: CommandProfile = field(default_factory=CommandProfile)
-    publish_period: float = 0.02
+    publish_period: float = param(0.02, unit='s', lo=0.0, lo_open=True)
 
     def __post_init__(self) -> None:
-        if not isinstance(self.publish_period, (int, float)) or \
-                not math.isfinite(self.publish_period) or self.publish_period <= 0.0:
-            raise ValueError(f'publish_period must be finite and > 0, '
-                             f'got {self.publish_period!r}')
+        check_fields(self, '')
 
 
 NODE_CONFIGS: dict[str, type] = {
@@ -166,12 +158,22 @@ class StackConfig:
 
 @dataclass(frozen=True)
 class ParamSpec:
-    """One ROS parameter of a node: dotted name, default, type and description."""
+    """One ROS parameter of a node: dotted name, default, type, description, unit and range.
+
+    ``field`` is the :class:`wip_sim.fields.FieldSpec` of the dataclass field (its unit, range,
+    length, choices); None for a parameter outside a config dataclass.
+    """
 
     name: str
     default: Any
-    kind: str  # 'float', 'int', 'bool', 'str', 'float_list'
+    kind: str  # 'float', 'int', 'bool', 'str', 'float_list', 'str_list'
     description: str
+    field: FieldSpec | None = None
+
+    @property
+    def unit(self) -> str:
+        """SI unit of the value ('' if none declared)."""
+        return self.field.unit if self.field is not None else ''
 
 
 def _docs(cls: type) -> dict[str, str]:
@@ -215,7 +217,12 @@ def _kind(value: Any) -> str:
 
 
 def parameter_specs(obj: Any, prefix: str = '') -> list[ParamSpec]:
-    """Every leaf field of dataclass instance ``obj`` as a :class:`ParamSpec` (dotted names)."""
+    """Every leaf field of dataclass instance ``obj`` as a :class:`ParamSpec` (dotted names).
+
+    Kind, unit and range come from the field's :func:`wip_sim.fields.param` metadata where it
+    has one; the description from that metadata's ``doc`` or else the numpydoc ``Parameters``
+    section of the dataclass.
+    """
     specs: list[ParamSpec] = []
     docs = _docs(type(obj))
     for f in dataclasses.fields(obj):
@@ -224,10 +231,15 @@ def parameter_specs(obj: Any, prefix: str = '') -> list[ParamSpec]:
         if dataclasses.is_dataclass(value):
             specs.extend(parameter_specs(value, name + '.'))
             continue
-        if isinstance(value, tuple):
+        fs = spec_of(f)
+        kind = fs.kind if fs is not None else _kind(value)
+        if kind == 'float_list':
             value = [float(v) for v in value]
-        specs.append(ParamSpec(name, value, _kind(value),
-                               docs.get(f.name, '') or f.name.replace('_', ' ')))
+        elif kind == 'str_list':
+            value = [str(v) for v in value]
+        description = (fs.doc if fs is not None and fs.doc else '') or docs.get(f.name, '') \
+            or f.name.replace('_', ' ')
+        specs.append(ParamSpec(name, value, kind, description, fs))
     return specs
 
 
@@ -260,8 +272,13 @@ def nest(flat: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _coerce(name: str, value: Any, default: Any) -> Any:
-    """Convert a YAML/ROS value to the type of ``default``; raise ConfigError naming ``name``."""
+def _coerce(name: str, value: Any, default: Any, kind: str | None = None) -> Any:
+    """Convert a YAML/ROS value to the type of ``default`` (or ``kind``); raise ConfigError
+    naming ``name``."""
+    if kind == 'str_list':
+        if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
+            raise ConfigError(f'{name}: expected a list of strings, got {value!r}')
+        return tuple(value)
     if isinstance(default, bool):
         if not isinstance(value, bool):
             raise ConfigError(f'{name}: expected a bool, got {value!r}')
@@ -316,7 +333,9 @@ def build(cls: type, flat: dict[str, Any], prefix: str = '', strict: bool = True
                 raise ConfigError(f'{prefix}{f.name} is a group of parameters, not a value')
             kwargs[f.name] = build(type(default), sub, f'{prefix}{f.name}.', strict, default)
         elif f.name in flat:
-            kwargs[f.name] = _coerce(f'{prefix}{f.name}', flat[f.name], default)
+            fs = spec_of(f)
+            kwargs[f.name] = _coerce(f'{prefix}{f.name}', flat[f.name], default,
+                                     fs.kind if fs is not None else None)
         else:
             kwargs[f.name] = default
     try:

@@ -59,6 +59,7 @@ from wip_control.core.config import load_config, packaged_config, StackConfig
 from wip_control.core.honn import AGICT, DesiredForward, STABILIZED_STATE
 from wip_control.core.reference_model import LQRParams, LQRReferenceModel
 from wip_sim.disturbances import NO_DISTURBANCE
+from wip_sim.fields import check_fields, param
 from wip_sim.integrate import plant_step
 from wip_sim.model import state_derivative, VehicleParams
 
@@ -150,16 +151,12 @@ class DesignWeights:
         Weight on ``u = zeta3d_ddot``, s^4/rad^2.
     """
 
-    q: tuple[float, ...] = (0.1, 10.0, 100.0, 1.0, 1000.0, 1.0)
-    r: float = 1.0
+    q: tuple[float, ...] = param((0.1, 10.0, 100.0, 1.0, 1000.0, 1.0), unit='see above',
+                                 length=len(STABILIZED_STATE), lo=0.0)
+    r: float = param(1.0, unit='s^4/rad^2', lo=0.0, lo_open=True)
 
     def __post_init__(self) -> None:
-        if len(self.q) != len(STABILIZED_STATE) or any(
-                not math.isfinite(v) or v < 0.0 for v in self.q):
-            raise ValueError(f'design q must be {len(STABILIZED_STATE)} numbers >= 0, '
-                             f'got {self.q!r}')
-        if not math.isfinite(self.r) or self.r <= 0.0:
-            raise ValueError(f'design r must be finite and > 0, got {self.r!r}')
+        check_fields(self, 'design')
 
 
 DEFAULT_WEIGHTS = DesignWeights()

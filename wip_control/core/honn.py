@@ -79,6 +79,8 @@ from typing import NamedTuple
 import numpy as np
 from scipy.linalg import solve_continuous_lyapunov
 
+from wip_sim.fields import check_fields, param
+
 
 def monomial_exponents(m: int, l: int, max_order: int) -> np.ndarray:
     """Exponent matrix ``E`` (l x m) of the first ``l`` monomials in graded lexicographic order.
@@ -125,16 +127,6 @@ class HONNBasis:
         for k in range(1, self.max_order + 1):
             powers[k] = powers[k - 1] * t
         return self.factor * np.prod(powers[self.exponents, self._cols], axis=1)
-
-
-def _finite(name: str, value: object, minimum: float | None = None,
-            strict: bool = False) -> float:
-    if not isinstance(value, (int, float)) or isinstance(value, bool) \
-            or not math.isfinite(value):
-        raise ValueError(f'{name} must be a finite number, got {value!r}')
-    if minimum is not None and (value < minimum or (strict and value == minimum)):
-        raise ValueError(f'{name} must be {">" if strict else ">="} {minimum}, got {value!r}')
-    return float(value)
 
 
 LAWS = ('paper', 'stabilized')
@@ -198,83 +190,35 @@ class AGICTParams:
         Velocity (1/s) and acceleration (1/s) gains of the jerk-limited forward reference.
     """
 
-    neurons: int = 65
-    max_order: int = 3
-    input_scale: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
-    normalize: bool = False
-    k1: float = 1.0
-    k2: float = 2.0
-    gamma_w: float = 0.5
-    sigma: float = 0.05
-    Q_W: tuple[float, float] = (1.0, 1.0)
-    w0_magnitude: float = 0.05
-    seed: int = 0
-    law: str = 'paper'
-    K_s: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    honn_limit: float = math.inf
-    tilt_limit: float = math.inf
-    tilt_acc_limit: float = math.inf
-    honn_error_weights: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    x_err_limit: float = math.inf
-    accel_to_tilt: float = 0.0
-    tilt_limit_bandwidth: float = 5.0
-    flat_length: float = 0.0
-    ref_jerk_limit: float = math.inf
-    ref_accel_limit: float = 0.5
-    ref_gains: tuple[float, float] = (2.0, 8.0)
+    neurons: int = param(65, unit='1', lo=1, hi=100000)
+    max_order: int = param(3, unit='1', lo=1, hi=10)
+    input_scale: tuple[float, ...] = param((1.0,) * 6, unit='1', length=6, lo=0.0, lo_open=True)
+    normalize: bool = param(False, unit='')
+    k1: float = param(1.0, unit='1/s^2', lo=0.0, lo_open=True)
+    k2: float = param(2.0, unit='1/s', lo=0.0, lo_open=True)
+    gamma_w: float = param(0.5, unit='1', lo=0.0, lo_open=True)
+    sigma: float = param(0.05, unit='1', lo=0.0)
+    Q_W: tuple[float, float] = param((1.0, 1.0), unit='1', length=2, lo=0.0, lo_open=True)
+    w0_magnitude: float = param(0.05, unit='1', lo=0.0)
+    seed: int = param(0, unit='1')
+    law: str = param('paper', unit='', choices=LAWS)
+    K_s: tuple[float, ...] = param((0.0,) * 6, unit='rad/s^2 per x_s unit',
+                                   length=len(STABILIZED_STATE))
+    honn_limit: float = param(math.inf, unit='rad/s^2', lo=0.0, lo_open=True, inf='off')
+    tilt_limit: float = param(math.inf, unit='rad', lo=0.0, lo_open=True, inf='off')
+    tilt_acc_limit: float = param(math.inf, unit='rad/s^2', lo=0.0, lo_open=True, inf='off')
+    honn_error_weights: tuple[float, ...] = param((0.0,) * 6, unit='1',
+                                                  length=len(STABILIZED_STATE))
+    x_err_limit: float = param(math.inf, unit='m', lo=0.0, lo_open=True, inf='off')
+    accel_to_tilt: float = param(0.0, unit='rad/(m/s^2)', lo=0.0)
+    tilt_limit_bandwidth: float = param(5.0, unit='rad/s', lo=0.0, lo_open=True)
+    flat_length: float = param(0.0, unit='m', lo=0.0)
+    ref_jerk_limit: float = param(math.inf, unit='m/s^3', lo=0.0, lo_open=True, inf='off')
+    ref_accel_limit: float = param(0.5, unit='m/s^2', lo=0.0, lo_open=True)
+    ref_gains: tuple[float, float] = param((2.0, 8.0), unit='1/s', length=2, lo=0.0, lo_open=True)
 
     def __post_init__(self) -> None:
-        if not isinstance(self.neurons, int) or isinstance(self.neurons, bool) \
-                or self.neurons < 1:
-            raise ValueError(f'agict.neurons must be an integer >= 1, got {self.neurons!r}')
-        if not isinstance(self.max_order, int) or self.max_order < 1:
-            raise ValueError(f'agict.max_order must be an integer >= 1, got {self.max_order!r}')
-        if not isinstance(self.input_scale, (list, tuple)) or len(self.input_scale) != 6:
-            raise ValueError(f'agict.input_scale must be a list of 6 numbers, '
-                             f'got {self.input_scale!r}')
-        object.__setattr__(self, 'input_scale', tuple(
-            _finite(f'agict.input_scale[{i}]', v, 0.0, strict=True)
-            for i, v in enumerate(self.input_scale)))
-        for name in ('k1', 'k2', 'gamma_w'):
-            _finite(f'agict.{name}', getattr(self, name), 0.0, strict=True)
-        for name in ('sigma', 'w0_magnitude'):
-            _finite(f'agict.{name}', getattr(self, name), 0.0)
-        if not isinstance(self.Q_W, (list, tuple)) or len(self.Q_W) != 2:
-            raise ValueError(f'agict.Q_W must be a list of 2 numbers, got {self.Q_W!r}')
-        object.__setattr__(self, 'Q_W', tuple(
-            _finite(f'agict.Q_W[{i}]', v, 0.0, strict=True) for i, v in enumerate(self.Q_W)))
-        if self.law not in LAWS:
-            raise ValueError(f'agict.law must be one of {LAWS}, got {self.law!r}')
-        if not isinstance(self.K_s, (list, tuple)) or len(self.K_s) != len(STABILIZED_STATE):
-            raise ValueError(f'agict.K_s must be a list of {len(STABILIZED_STATE)} numbers '
-                             f'({", ".join(STABILIZED_STATE)}), got {self.K_s!r}')
-        object.__setattr__(self, 'K_s', tuple(
-            _finite(f'agict.K_s[{i}]', v) for i, v in enumerate(self.K_s)))
-        for name in ('honn_limit', 'tilt_limit', 'tilt_acc_limit', 'x_err_limit'):
-            v = getattr(self, name)
-            if not isinstance(v, (int, float)) or math.isnan(v) or v <= 0.0:
-                raise ValueError(f'agict.{name} must be > 0 (inf: off), got {v!r}')
-        if not isinstance(self.honn_error_weights, (list, tuple)) or \
-                len(self.honn_error_weights) != len(STABILIZED_STATE):
-            raise ValueError(f'agict.honn_error_weights must be a list of '
-                             f'{len(STABILIZED_STATE)} numbers, got {self.honn_error_weights!r}')
-        object.__setattr__(self, 'honn_error_weights', tuple(
-            _finite(f'agict.honn_error_weights[{i}]', v)
-            for i, v in enumerate(self.honn_error_weights)))
-        _finite('agict.accel_to_tilt', self.accel_to_tilt, 0.0)
-        _finite('agict.tilt_limit_bandwidth', self.tilt_limit_bandwidth, 0.0, strict=True)
-        _finite('agict.flat_length', self.flat_length, 0.0)
-        if not isinstance(self.ref_jerk_limit, (int, float)) or math.isnan(self.ref_jerk_limit) \
-                or self.ref_jerk_limit <= 0.0:
-            raise ValueError(f'agict.ref_jerk_limit must be > 0 (inf: off), '
-                             f'got {self.ref_jerk_limit!r}')
-        _finite('agict.ref_accel_limit', self.ref_accel_limit, 0.0, strict=True)
-        if not isinstance(self.ref_gains, (list, tuple)) or len(self.ref_gains) != 2:
-            raise ValueError('agict.ref_gains must be a list of 2 numbers, '
-                             f'got {self.ref_gains!r}')
-        object.__setattr__(self, 'ref_gains', tuple(
-            _finite(f'agict.ref_gains[{i}]', v, 0.0, strict=True)
-            for i, v in enumerate(self.ref_gains)))
+        check_fields(self, 'agict')
 
     @property
     def jerk_limited(self) -> bool:

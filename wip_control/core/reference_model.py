@@ -43,30 +43,10 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.linalg import solve_continuous_are, solve_sylvester
 
+from wip_sim.fields import check_fields, check_number, param
+
 HORIZON_MODES = ('finite', 'receding', 'algebraic')
 AFTER_TF = ('zero', 'restart', 'algebraic')
-
-
-def _finite_positive(name: str, value: object) -> float:
-    if not isinstance(value, (int, float)) or isinstance(value, bool) \
-            or not math.isfinite(value) or value <= 0.0:
-        raise ValueError(f'{name} must be finite and > 0, got {value!r}')
-    return float(value)
-
-
-def _vector(name: str, value: object, n: int, positive: bool) -> tuple[float, ...]:
-    if not isinstance(value, (list, tuple)) or len(value) != n:
-        raise ValueError(f'{name} must be a list of {n} numbers, got {value!r}')
-    out = []
-    for i, v in enumerate(value):
-        if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
-            raise ValueError(f'{name}[{i}] must be a finite number, got {v!r}')
-        if positive and v <= 0.0:
-            raise ValueError(f'{name}[{i}] must be > 0, got {v!r}')
-        if not positive and v < 0.0:
-            raise ValueError(f'{name}[{i}] must be >= 0, got {v!r}')
-        out.append(float(v))
-    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -91,28 +71,19 @@ class LQRParams:
         Spacing of the table of ``P`` and ``N`` (cubic Hermite interpolation in between), s.
     """
 
-    q: tuple[float, float] = (5.0, 10.0)
-    q_rate: tuple[float, float] = (0.0, 0.0)
-    M_d: tuple[float, float] = (15.0, 15.0)
-    t0: float = 0.0
-    tf: float = 3.0
-    horizon_mode: str = 'finite'
-    after_tf: str = 'restart'
-    grid_step: float = 1e-3
+    q: tuple[float, float] = param((5.0, 10.0), unit='1/rad^2', length=2, lo=0.0, lo_open=True)
+    q_rate: tuple[float, float] = param((0.0, 0.0), unit='s^2/rad^2', length=2, lo=0.0)
+    M_d: tuple[float, float] = param((15.0, 15.0), unit='kg*m^2', length=2, lo=0.0,
+                                     lo_open=True)
+    t0: float = param(0.0, unit='s')
+    tf: float = param(3.0, unit='s')
+    horizon_mode: str = param('finite', unit='', choices=HORIZON_MODES)
+    after_tf: str = param('restart', unit='', choices=AFTER_TF)
+    grid_step: float = param(1e-3, unit='s', lo=0.0, lo_open=True)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, 'q', _vector('lqr.q', self.q, 2, positive=True))
-        object.__setattr__(self, 'q_rate', _vector('lqr.q_rate', self.q_rate, 2, positive=False))
-        object.__setattr__(self, 'M_d', _vector('lqr.M_d', self.M_d, 2, positive=True))
-        if not isinstance(self.t0, (int, float)) or not math.isfinite(self.t0):
-            raise ValueError(f'lqr.t0 must be a finite number, got {self.t0!r}')
-        _finite_positive('lqr.tf - lqr.t0', self.tf - self.t0)
-        _finite_positive('lqr.grid_step', self.grid_step)
-        if self.horizon_mode not in HORIZON_MODES:
-            raise ValueError(f'lqr.horizon_mode must be one of {HORIZON_MODES}, '
-                             f'got {self.horizon_mode!r}')
-        if self.after_tf not in AFTER_TF:
-            raise ValueError(f'lqr.after_tf must be one of {AFTER_TF}, got {self.after_tf!r}')
+        check_fields(self, 'lqr')
+        check_number('lqr.tf - lqr.t0', self.tf - self.t0, lo=0.0, lo_open=True)
 
 
 class ReferenceSample(NamedTuple):

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 import math
 from typing import NamedTuple
 
+from wip_sim.fields import check_fields, HALF_PI, param
+
 
 @dataclass(frozen=True)
 class SafetyParams:
@@ -28,23 +30,12 @@ class SafetyParams:
         time in realtime pacing; lockstep never goes stale by construction).
     """
 
-    torque_limit: float = math.inf
-    tilt_limit: float = 1.2
-    state_timeout: float = 0.1
+    torque_limit: float = param(math.inf, unit='N*m', lo=0.0, lo_open=True, inf='none')
+    tilt_limit: float = param(1.2, unit='rad', lo=0.0, hi=HALF_PI, lo_open=True, hi_open=True)
+    state_timeout: float = param(0.1, unit='s', lo=0.0, lo_open=True)
 
     def __post_init__(self) -> None:
-        if not isinstance(self.torque_limit, (int, float)) or math.isnan(self.torque_limit) \
-                or self.torque_limit <= 0.0:
-            raise ValueError(f'safety.torque_limit must be > 0 (inf: none), '
-                             f'got {self.torque_limit!r}')
-        if not isinstance(self.tilt_limit, (int, float)) or \
-                not 0.0 < self.tilt_limit < math.pi / 2:
-            raise ValueError('safety.tilt_limit must be in (0, pi/2) rad, '
-                             f'got {self.tilt_limit!r}')
-        for name in ('state_timeout',):
-            v = getattr(self, name)
-            if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0.0:
-                raise ValueError(f'safety.{name} must be finite and > 0, got {v!r}')
+        check_fields(self, 'safety')
 
 
 class Supervised(NamedTuple):

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import array
 from collections.abc import Callable, Sequence
-import fnmatch
 import math
 from typing import Any
 
@@ -49,45 +48,6 @@ from rclpy.parameter import Parameter
 from wip_control.core.config import build, ConfigError, parameter_specs, ParamSpec
 from wip_control.ros.errors import StartupError
 
-INF = math.inf
-HALF_PI = 0.5 * math.pi
-
-#: Natural ranges of float parameters (fnmatch patterns on the dotted name). The dataclass
-#: validation is the authority (open bounds, cross-field rules); these ranges tell tools such
-#: as rqt_reconfigure the admissible interval and reject obvious mistakes early.
-FLOAT_RANGES: dict[str, tuple[float, float]] = {
-    'sim.control_period': (1e-5, 0.1),
-    'sim.duration': (0.0, INF),
-    'sim.fall_tilt': (0.0, HALF_PI),
-    'sim.continuous_step': (0.0, INF),
-    'initial.tilt': (-HALF_PI, HALF_PI),
-    'vehicle.[MmIiLdRg]*': (0.0, INF),
-    'geometry.*': (0.0, INF),
-    'disturbance.scale': (0.0, INF),
-    'safety.tilt_limit': (0.0, HALF_PI),
-    'safety.torque_limit': (0.0, INF),
-    'safety.state_timeout': (0.0, INF),
-    'lockstep_timeout': (0.0, INF),
-    'start_timeout': (0.0, INF),
-    'cmd_timeout': (0.0, INF),
-    'publish_period': (0.0, INF),
-    'shaping.time_constant': (0.0, INF),
-    'shaping.*_limit': (0.0, INF),
-    'shaping.stale_accel': (0.0, INF),
-    'adaptive.boundary_width': (0.0, INF),
-    'adaptive.theta_deadzone': (0.0, INF),
-    'adaptive.theta_leakage': (0.0, INF),
-    'baseline.k[13][12]': (0.0, INF),
-    'agict.gamma_w': (0.0, INF),
-    'agict.sigma': (0.0, INF),
-    'agict.w0_magnitude': (0.0, INF),
-    'lqr.grid_step': (0.0, INF),
-}
-INT_RANGES: dict[str, tuple[int, int]] = {
-    'sim.substeps': (1, 1000),
-    'agict.neurons': (1, 100000),
-    'agict.max_order': (1, 10),
-}
 #: Parameters every ROS node may carry that are not part of a config dataclass.
 ROS_PARAMETERS = ('use_sim_time', 'start_type_description_service')
 ROS_PREFIXES = ('qos_overrides.',)
@@ -106,28 +66,54 @@ KIND_NAMES = {'float': 'a double', 'int': 'an integer', 'bool': 'a bool', 'str':
               'float_list': 'a list of doubles', 'str_list': 'a list of strings'}
 
 
-def _range_of(name: str, patterns: dict[str, Any]) -> Any:
-    for pattern, rng in patterns.items():
-        if fnmatch.fnmatchcase(name, pattern) or fnmatch.fnmatchcase(name, '*.' + pattern):
-            return rng
-    return None
+INT64_MIN, INT64_MAX = -2 ** 63, 2 ** 63 - 1
+
+
+def constraints(spec: ParamSpec) -> str:
+    """Unit and admissible values of a parameter in words (``'unit kg; finite and > 0'``)."""
+    f = spec.field
+    if f is None:
+        return ''
+    parts = [f'unit {f.unit}'] if f.unit else []
+    if f.kind in ('float', 'int', 'float_list') and (f.lo is not None or f.hi is not None
+                                                       or f.kind != 'int'):
+        rule = f.rule()
+        if f.kind == 'int':
+            rule = f'integer {rule}'
+        if f.kind == 'float_list':
+            n = f'{f.length} ' if f.length is not None else ''
+            rule = f'list of {n}numbers, each {rule}'
+        parts.append(rule)
+    if f.choices:
+        parts.append('one of ' + ', '.join(f.choices))
+    return '; '.join(parts)
 
 
 def descriptor(spec: ParamSpec, read_only: bool) -> ParameterDescriptor:
-    """The ``ParameterDescriptor`` of one parameter."""
+    """The ``ParameterDescriptor`` of one parameter.
+
+    The range comes from the field's declaration (:func:`wip_sim.fields.param`): a
+    ``FloatingPointRange`` or ``IntegerRange`` from ``lo`` to ``hi`` (unbounded sides at
+    +-inf or the int64 limits), no range where neither bound is declared. ROS ranges are
+    closed, so an open bound (``> 0``) is enforced by the dataclass validation, which runs on
+    every set too; ``additional_constraints`` states the unit and the exact rule.
+    """
     desc = ParameterDescriptor(name=spec.name, type=_TYPES[spec.kind],
                                description=spec.description, read_only=read_only)
-    if spec.kind == 'float':
-        rng = _range_of(spec.name, FLOAT_RANGES)
-        if rng is not None:
-            desc.floating_point_range = [FloatingPointRange(from_value=float(rng[0]),
-                                                            to_value=float(rng[1]), step=0.0)]
-    elif spec.kind == 'int':
-        rng = _range_of(spec.name, INT_RANGES)
-        if rng is not None:
-            desc.integer_range = [IntegerRange(from_value=rng[0], to_value=rng[1], step=1)]
+    f = spec.field
+    if f is not None and (f.lo is not None or f.hi is not None):
+        if spec.kind == 'float':
+            desc.floating_point_range = [FloatingPointRange(
+                from_value=-math.inf if f.lo is None else float(f.lo),
+                to_value=math.inf if f.hi is None else float(f.hi), step=0.0)]
+        elif spec.kind == 'int':
+            desc.integer_range = [IntegerRange(
+                from_value=INT64_MIN if f.lo is None else int(f.lo),
+                to_value=INT64_MAX if f.hi is None else int(f.hi), step=1)]
+    text = constraints(spec)
     if not read_only:
-        desc.additional_constraints = 'validated by the config dataclass when set'
+        text = '; '.join(t for t in (text, 'validated by the config dataclass when set') if t)
+    desc.additional_constraints = text
     return desc
 
 
