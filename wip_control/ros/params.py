@@ -145,16 +145,20 @@ class NodeParameters:
         Node-level parameters outside the dataclass (read-only; read with :meth:`value`).
     on_change : callable
         ``on_change(new_config, changed_names)``, called after a validated change.
+    defaults : config_cls instance, optional
+        The parameters' defaults (``config_cls()`` when None), for defaults that depend on
+        the node (e.g. the recorder's topics in its namespace).
     """
 
     def __init__(self, node: Node, config_cls: type, *, writable: Sequence[str] = (),
                  extra: Sequence[ParamSpec] = (),
-                 on_change: Callable[[Any, list[str]], None] | None = None) -> None:
+                 on_change: Callable[[Any, list[str]], None] | None = None,
+                 defaults: Any = None) -> None:
         self.node = node
         self.config_cls = config_cls
         self.writable = tuple(writable)
         self.node_name = node.get_name()
-        self.specs = parameter_specs(config_cls())
+        self.specs = parameter_specs(config_cls() if defaults is None else defaults)
         self.extra = list(extra)
         self._names = {s.name for s in self.specs}
         self._on_change = on_change

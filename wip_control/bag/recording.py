@@ -1,0 +1,149 @@
+"""What the recorder is asked to record, and what it stores about the run (pure, no rclpy).
+
+:class:`RecorderConfig` is the recorder node's configuration: one ROS parameter per field,
+declared by :class:`wip_control.ros.params.NodeParameters` like every other node's, with units
+and ranges as field metadata (:func:`wip_sim.fields.param`). It lives here rather than in
+:mod:`wip_control.core.config` because it belongs to recording, not to the control stack: it
+is not a section of the stack's config files (``config/*.yaml``), ``load_config`` does not
+build it, and the bag layer is where recording is defined.
+
+:func:`run_metadata` builds the MCAP metadata record / ``custom_data`` of a bag: code version,
+git commit, recorder settings, host, start time and the run's parameters file.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+import socket
+import subprocess
+import time
+
+import yaml
+
+from wip_control.bag.metadata import BagError
+from wip_control.bag.writer import package_version
+from wip_control.wire import layouts
+from wip_sim.fields import check_fields, param
+
+#: Directory whose git checkout names the code version of a recording.
+PACKAGE_DIR = Path(__file__).resolve().parents[1]
+
+
+@dataclass(frozen=True)
+class RecorderConfig:
+    """Recorder settings (one ROS parameter each, all read-only).
+
+    Parameters
+    ----------
+    output : str
+        Bag directory to create ('' -> ``runs/recording_<local time>``). Must not exist.
+    topics : list of str
+        Topics to record, absolute or relative (resolved in the node namespace); the
+        parameter's default is :func:`default_topics` of the node's namespace.
+    flush_period : float
+        Seconds between flushes to disk: a SIGKILL loses at most this much.
+    queue_depth : int
+        Subscription history depth.
+    run_parameters_file : str
+        YAML file of the run's parameters stored in the bag ('' -> none).
+    ready_file : str
+        JSON file written once subscribed (see :mod:`wip_control.bag.ready`); '' -> none.
+    graph_period : float
+        Seconds between graph checks (pending topic types, matched publishers, QoS).
+    diagnostics_period : float
+        Seconds between ``/diagnostics`` messages.
+    """
+
+    output: str = param('', unit='')
+    topics: tuple[str, ...] = param((), unit='', kind='str_list')
+    flush_period: float = param(0.05, unit='s', lo=0.001, hi=0.1)
+    queue_depth: int = param(1000, unit='1', lo=100, hi=1_000_000)
+    run_parameters_file: str = param('', unit='')
+    ready_file: str = param('', unit='')
+    graph_period: float = param(0.2, unit='s', lo=0.0, lo_open=True)
+    diagnostics_period: float = param(1.0, unit='s', lo=0.0, lo_open=True)
+
+    def __post_init__(self) -> None:
+        check_fields(self, '')
+        for topic in self.topics:
+            if not topic or ' ' in topic:
+                raise ValueError(f'topics: invalid topic name {topic!r}')
+
+
+def default_topics(namespace: str) -> tuple[str, ...]:
+    """The stack topics of ``layouts.TOPIC_TYPES`` resolved in ``namespace``."""
+    return tuple(layouts.resolve(t, namespace) for t in layouts.TOPIC_TYPES)
+
+
+def known_types(namespace: str) -> dict[str, str]:
+    """Absolute topic name -> type for the stack topics in ``namespace``."""
+    return {layouts.resolve(t, namespace): ty for t, ty in layouts.TOPIC_TYPES.items()}
+
+
+def output_path(config: RecorderConfig, cwd: Path | None = None,
+                stamp: str | None = None) -> Path:
+    """Absolute bag directory: ``output``, or ``<cwd>/runs/recording_<stamp>`` if empty.
+
+    ``stamp`` defaults to the local time as ``YYYYmmdd_HHMMSS``.
+    """
+    if config.output:
+        return Path(config.output).resolve()
+    stamp = time.strftime('%Y%m%d_%H%M%S') if stamp is None else stamp
+    return ((Path.cwd() if cwd is None else cwd) / 'runs' / f'recording_{stamp}').resolve()
+
+
+def git_commit(directory: Path) -> str:
+    """``<sha>`` (``-dirty`` if tracked files changed) of the checkout holding ``directory``."""
+    try:
+        sha = subprocess.run(['git', '-C', str(directory), 'rev-parse', 'HEAD'],
+                             capture_output=True, text=True, timeout=5, check=False)
+        if sha.returncode != 0:
+            reason = (sha.stderr.strip().splitlines() or ['not a git checkout'])[-1]
+            return f'unknown ({reason})'
+        status = subprocess.run(['git', '-C', str(directory), 'status', '--porcelain',
+                                 '--untracked-files=no'],
+                                capture_output=True, text=True, timeout=5, check=False)
+        dirty = '-dirty' if status.returncode == 0 and status.stdout.strip() else ''
+        return sha.stdout.strip() + dirty
+    except (OSError, subprocess.SubprocessError) as exc:
+        return f'unknown ({exc.__class__.__name__}: {exc})'
+
+
+def settings_yaml(config: RecorderConfig, *, use_sim_time: bool, namespace: str) -> str:
+    """The recorder's settings as YAML (lists, sorted keys), as stored in the bag."""
+    settings = {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(config).items()}
+    settings |= {'use_sim_time': use_sim_time, 'namespace': namespace}
+    return yaml.safe_dump(settings, sort_keys=True)
+
+
+def run_metadata(config: RecorderConfig, *, use_sim_time: bool, namespace: str,
+                 commit: str | None = None) -> dict[str, str]:
+    """The ``wip_control`` metadata record of a bag (also its ``custom_data``).
+
+    ``commit`` defaults to :func:`git_commit` of this package. A ``run_parameters_file`` that
+    cannot be read or is not YAML raises :class:`BagError` naming the parameter.
+    """
+    data = {
+        'wip_control.version': package_version(),
+        'wip_control.git_commit': git_commit(PACKAGE_DIR) if commit is None else commit,
+        'wip_control.recorder': settings_yaml(config, use_sim_time=use_sim_time,
+                                              namespace=namespace),
+        'wip_control.host': socket.gethostname(),
+        'wip_control.started_at': time.strftime('%Y-%m-%dT%H:%M:%S%z'),
+        'wip_control.run_parameters_file': '',
+        'wip_control.run_parameters': '',
+    }
+    if config.run_parameters_file:
+        path = Path(config.run_parameters_file).resolve()
+        try:
+            text = path.read_text(encoding='utf-8')
+        except OSError as exc:
+            raise BagError(f'run_parameters_file: cannot read {path}: {exc}') from None
+        try:
+            yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            raise BagError(f'run_parameters_file: {path} is not valid YAML: {exc}') from None
+        data['wip_control.run_parameters_file'] = str(path)
+        data['wip_control.run_parameters'] = text
+    return data
