@@ -22,6 +22,8 @@ from dataclasses import dataclass
 import math
 from typing import NamedTuple
 
+from wip_sim.fields import check_fields, param
+
 TIMEOUT_ACTIONS = ('zero', 'hold')
 
 
@@ -41,19 +43,12 @@ class DriveParams:
         ``'zero'`` (safe torque off) or ``'hold'`` (keep the last torque).
     """
 
-    torque_limit: float = 100.0
-    command_timeout: float = 0.25
-    timeout_action: str = 'zero'
+    torque_limit: float = param(100.0, unit='N*m', lo=0.0, lo_open=True)
+    command_timeout: float = param(0.25, unit='s', lo=0.0, lo_open=True)
+    timeout_action: str = param('zero', unit='', choices=TIMEOUT_ACTIONS)
 
     def __post_init__(self) -> None:
-        for name in ('torque_limit', 'command_timeout'):
-            v = getattr(self, name)
-            if not isinstance(v, (int, float)) or isinstance(v, bool) or \
-                    not math.isfinite(v) or v <= 0.0:
-                raise ValueError(f'drive.{name} must be finite and > 0, got {v!r}')
-        if self.timeout_action not in TIMEOUT_ACTIONS:
-            raise ValueError(f'drive.timeout_action must be one of {TIMEOUT_ACTIONS}, '
-                             f'got {self.timeout_action!r}')
+        check_fields(self, 'drive')
 
     @property
     def command_timeout_ns(self) -> int:

@@ -22,8 +22,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import enum
-import math
 
+from wip_sim.fields import check_fields, HALF_PI, param
 from wip_sim.kinematics import Measurement
 
 
@@ -98,21 +98,14 @@ class PlausibilityParams:
         Largest believable reported wheel torque magnitude, N*m.
     """
 
-    tilt_max: float = 1.45
-    tilt_rate_max: float = 20.0
-    wheel_rate_max: float = 200.0
-    wheel_angle_max: float = 1e6
-    effort_max: float = 1e4
+    tilt_max: float = param(1.45, unit='rad', lo=0.0, hi=HALF_PI, lo_open=True, hi_open=True)
+    tilt_rate_max: float = param(20.0, unit='rad/s', lo=0.0, lo_open=True)
+    wheel_rate_max: float = param(200.0, unit='rad/s', lo=0.0, lo_open=True)
+    wheel_angle_max: float = param(1e6, unit='rad', lo=0.0, lo_open=True)
+    effort_max: float = param(1e4, unit='N*m', lo=0.0, lo_open=True)
 
     def __post_init__(self) -> None:
-        for name in ('tilt_max', 'tilt_rate_max', 'wheel_rate_max', 'wheel_angle_max',
-                     'effort_max'):
-            v = getattr(self, name)
-            if not isinstance(v, (int, float)) or isinstance(v, bool) or \
-                    not math.isfinite(v) or v <= 0.0:
-                raise ValueError(f'plausibility.{name} must be finite and > 0, got {v!r}')
-        if self.tilt_max >= math.pi / 2:
-            raise ValueError(f'plausibility.tilt_max must be < pi/2, got {self.tilt_max!r}')
+        check_fields(self, 'plausibility')
 
 
 #: Slack of the jump test on top of rate x elapsed time: rounding of the stamps and the
