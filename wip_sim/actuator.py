@@ -74,6 +74,7 @@ class MotorDrive:
         self.limited_count = 0
         self.refused_count = 0
         self.timeout_count = 0  # commands replaced by the watchdog's action
+        self.timed_out = False  # the watchdog acted on the last command
 
     def limit(self, tau_l: float, tau_r: float) -> DriveOutput:
         """What the drives apply for command ``(tau_l, tau_r)`` (N*m); counts what it changed."""
@@ -95,9 +96,10 @@ class MotorDrive:
         ``age_ns`` is plant time minus the command's stamp (None: no command yet, which the
         drive treats as a zero command that is never stale).
         """
+        self.timed_out = age_ns is not None and age_ns > self.params.command_timeout_ns
         if age_ns is None:
             return self.limit(0.0, 0.0)
-        if age_ns > self.params.command_timeout_ns:
+        if self.timed_out:
             self.timeout_count += 1
             if self.params.timeout_action == 'zero':
                 self.last = (0.0, 0.0)

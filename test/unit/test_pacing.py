@@ -98,3 +98,12 @@ def test_run_clock_and_summary():
                  'pacing': 'realtime', 'wall_s': 4.0, 'steps_per_s': 100.0, 'rtf': 0.2}
     assert list(s) == ['step', 'steps_total', 'finished', 'fell', 'pacing', 'wall_s',
                        'steps_per_s', 'rtf']  # the order of the plant's 'finished' log line
+
+
+def test_a_realtime_torque_must_answer_a_published_state_and_not_be_older():
+    from wip_control.core.pacing import realtime_torque_verdict
+    assert realtime_torque_verdict(5 * MS, 4 * MS, 5 * MS) is None
+    assert realtime_torque_verdict(5 * MS, 5 * MS, 6 * MS) is None  # a repeat is harmless
+    assert 'later than the plant time' in realtime_torque_verdict(7 * MS, 4 * MS, 6 * MS)
+    assert 'older than' in realtime_torque_verdict(3 * MS, 4 * MS, 6 * MS)
+    assert realtime_torque_verdict(0, None, 0) is None  # the first torque

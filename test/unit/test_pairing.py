@@ -13,13 +13,13 @@ from wip_control.core.pairing import AnswerCache, Arrival, Pair, StampPairer
 MS = 1_000_000  # ns
 
 
-def test_answer_cache_classifies_new_repeat_and_rewind():
+def test_answer_cache_classifies_new_repeat_and_past():
     cache: AnswerCache[bytes] = AnswerCache()
     assert cache.arrival(0) is Arrival.NEW  # nothing answered yet, even stamp 0
     cache.store(5 * MS, b'answer5')
     assert cache.arrival(6 * MS) is Arrival.NEW
     assert cache.arrival(5 * MS) is Arrival.REPEAT
-    assert cache.arrival(5 * MS - 1) is Arrival.REWIND  # one ns back is a rewind
+    assert cache.arrival(5 * MS - 1) is Arrival.PAST  # one ns back is in the past
     assert cache.answer == b'answer5' and cache.stamp_ns == 5 * MS  # arrival() changes nothing
     cache.clear()
     assert cache.arrival(0) is Arrival.NEW and cache.answer is None
@@ -64,17 +64,29 @@ def test_reference_at_or_before_the_last_answer_is_dropped():
     assert p.refs == {}  # not kept either: it can never pair
 
 
-def test_rewind_restarts_and_forgets_the_old_run():
+def test_a_past_stamp_is_rejected_and_changes_nothing():
+    """Time going back is not a new run: the pairer ignores the state (the node counts it)."""
     p: StampPairer[str, str, bytes] = StampPairer()
     p.offer_state(10 * MS, 's10')
     p.offer_state(11 * MS, 's11')
     p.offer_reference(12 * MS, 'r12')
     p.answered(10 * MS, b'a10')
+    before = (dict(p.states), dict(p.refs))
+    got = p.offer_state(0, 'impostor s0')
+    assert got.arrival is Arrival.PAST and got.pair is None
+    assert p.answered_ns == 10 * MS and p.latest_ns == 11 * MS
+    assert (dict(p.states), dict(p.refs)) == before
+    assert p.offer_reference(11 * MS, 'r11') == Pair(11 * MS, 's11', 'r11')
+
+
+def test_an_explicit_restart_forgets_the_old_run():
+    p: StampPairer[str, str, bytes] = StampPairer()
+    p.offer_state(10 * MS, 's10')
+    p.answered(10 * MS, b'a10')
+    p.restart()
     got = p.offer_state(0, 'new run s0')
-    assert got.arrival is Arrival.REWIND and got.pair is None
-    assert p.answered_ns is None and p.latest_ns == 0
-    assert list(p.states) == [0] and p.refs == {}
-    assert p.offer_reference(0, 'new run r0') == Pair(0, 'new run s0', 'new run r0')
+    assert got.arrival is Arrival.NEW
+    assert p.offer_reference(0, 'r0') == Pair(0, 'new run s0', 'r0')
 
 
 def test_answer_drops_older_unanswered_states():

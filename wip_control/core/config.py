@@ -25,9 +25,11 @@ import yaml
 from wip_control.core.adaptive import AdaptiveParams
 from wip_control.core.baseline import BaselineParams
 from wip_control.core.commands import CommandLimits, CommandProfile, ShapingParams
+from wip_control.core.gates import PlausibilityParams
 from wip_control.core.honn import AGICTParams
 from wip_control.core.reference_model import LQRParams
 from wip_control.core.safety import SafetyParams
+from wip_sim.actuator import DriveParams
 from wip_sim.disturbances import DisturbanceParams
 from wip_sim.fields import check_fields, FieldSpec, param, spec_of
 from wip_sim.kinematics import Geometry
@@ -56,6 +58,7 @@ class PlantConfig:
     disturbance: DisturbanceParams = field(default_factory=DisturbanceParams)
     initial: InitialState = field(default_factory=InitialState)
     sim: SimParams = field(default_factory=SimParams)
+    drive: DriveParams = field(default_factory=DriveParams)
     lockstep_timeout: float = param(1.0, unit='s', lo=0.0, lo_open=True)
     start_timeout: float = param(30.0, unit='s', lo=0.0, lo_open=True)
 
@@ -76,6 +79,7 @@ class TrajectoryConfig:
     agict: AGICTParams = field(default_factory=AGICTParams)
     shaping: ShapingParams = field(default_factory=ShapingParams)
     limits: CommandLimits = field(default_factory=CommandLimits)
+    plausibility: PlausibilityParams = field(default_factory=PlausibilityParams)
     geometry: Geometry = field(default_factory=Geometry)
     cmd_timeout: float = param(0.5, unit='s', lo=0.0, lo_open=True)
 
@@ -88,6 +92,7 @@ class ReferenceConfig:
     """``reference_model`` node: the finite-horizon LQR reference model."""
 
     lqr: LQRParams = field(default_factory=LQRParams)
+    plausibility: PlausibilityParams = field(default_factory=PlausibilityParams)
 
 
 @dataclass(frozen=True)
@@ -97,6 +102,7 @@ class AdaptiveConfig:
     adaptive: AdaptiveParams = field(default_factory=AdaptiveParams)
     geometry: Geometry = field(default_factory=Geometry)
     safety: SafetyParams = field(default_factory=SafetyParams)
+    plausibility: PlausibilityParams = field(default_factory=PlausibilityParams)
 
 
 @dataclass(frozen=True)
@@ -106,6 +112,7 @@ class BaselineConfig:
     baseline: BaselineParams = field(default_factory=BaselineParams)
     geometry: Geometry = field(default_factory=Geometry)
     safety: SafetyParams = field(default_factory=SafetyParams)
+    plausibility: PlausibilityParams = field(default_factory=PlausibilityParams)
 
 
 @dataclass(frozen=True)

@@ -96,6 +96,9 @@ class PlausibilityParams:
         Largest believable wheel angle magnitude, rad (1e6 rad is 500 km at R = 0.5 m).
     effort_max : float
         Largest believable reported wheel torque magnitude, N*m.
+    stamp_horizon : float
+        Largest step ahead of a stamp over the last accepted one and the node's clock, s
+        (:class:`StampGate`).
     """
 
     tilt_max: float = param(1.45, unit='rad', lo=0.0, hi=HALF_PI, lo_open=True, hi_open=True)
@@ -103,6 +106,7 @@ class PlausibilityParams:
     wheel_rate_max: float = param(200.0, unit='rad/s', lo=0.0, lo_open=True)
     wheel_angle_max: float = param(1e6, unit='rad', lo=0.0, lo_open=True)
     effort_max: float = param(1e4, unit='N*m', lo=0.0, lo_open=True)
+    stamp_horizon: float = param(0.5, unit='s', lo=0.0, lo_open=True)
 
     def __post_init__(self) -> None:
         check_fields(self, 'plausibility')

@@ -191,3 +191,20 @@ def run_summary(step: int, steps_total: int, finished: bool, fell: bool, pacing:
         'steps_per_s': round(step / wall, 1) if wall else 0.0,
         'rtf': round(sim_t / wall, 4) if wall else 0.0,
     }
+
+
+def realtime_torque_verdict(t_ns: int, latest_ns: int | None, plant_ns: int) -> str | None:
+    """Why a realtime torque stamped ``t_ns`` is not applied (None: apply it).
+
+    A torque is computed from a published state, so its stamp (integer ns of plant time) is
+    never later than the plant's time ``plant_ns``; and the newest torque wins, so a stamp
+    earlier than the one applied now (``latest_ns``) is stale. Equal stamps are a repeated
+    answer and harmless.
+    """
+    if t_ns > plant_ns:
+        return (f'stamp {t_ns * 1e-9:.9f} s is later than the plant time '
+                f'{plant_ns * 1e-9:.9f} s (no such state was published)')
+    if latest_ns is not None and t_ns < latest_ns:
+        return (f'stamp {t_ns * 1e-9:.9f} s is older than the torque applied now '
+                f'({latest_ns * 1e-9:.9f} s)')
+    return None

@@ -1,4 +1,4 @@
-"""Stamp bookkeeping of the event-driven nodes: answer caching, rewinds and stamp pairing.
+"""Stamp bookkeeping of the event-driven nodes: answer caching, late stamps and stamp pairing.
 
 Every node downstream of the plant answers each plant state (stamp ``t_ns``, integer
 nanoseconds of sim time) exactly once. Three rules, shared by the trajectory generator, the
@@ -7,9 +7,9 @@ reference model and the controllers, live here so that they are tested without R
 * **repeat**: a stamp equal to the last answered one is a republished state (the lockstep
   plant republishes after a miss): the identical cached answer goes out again, nothing is
   recomputed, so a lost message never changes the arithmetic;
-* **rewind**: an earlier stamp means time went back (a new run on the same graph): the node
-  restarts its core. This is the behaviour of today; a later issue replaces it by an explicit
-  reset event, which is why it is one named result (:attr:`Arrival.REWIND`) of one method;
+* **past**: an earlier stamp is rejected (:attr:`Arrival.PAST`): time never goes back within a
+  run, and a stamp is not a reset (any process on the domain can publish one). A new run is a
+  new process, or the explicit :meth:`StampPairer.restart` (a reset of the vehicle);
 * **new**: a later stamp is computed.
 
 :class:`StampPairer` adds what a controller needs: it pairs each state with the reference
@@ -35,7 +35,7 @@ class Arrival(enum.Enum):
 
     NEW = 'new'  # later than the last answer (or nothing answered yet): compute
     REPEAT = 'repeat'  # the stamp of the last answer: send the cached answer again
-    REWIND = 'rewind'  # earlier than the last answer: time went back, restart the core
+    PAST = 'past'  # earlier than the last answer: rejected (never a restart)
 
 
 class AnswerCache(Generic[A]):
@@ -57,7 +57,7 @@ class AnswerCache(Generic[A]):
         """Classify stamp ``t_ns`` (ns) against the last answer (does not change the cache)."""
         if self.stamp_ns is None or t_ns > self.stamp_ns:
             return Arrival.NEW
-        return Arrival.REPEAT if t_ns == self.stamp_ns else Arrival.REWIND
+        return Arrival.REPEAT if t_ns == self.stamp_ns else Arrival.PAST
 
     def store(self, t_ns: int, answer: A) -> None:
         """Remember ``answer`` as the answer to stamp ``t_ns`` (ns)."""
@@ -82,8 +82,8 @@ class StateArrival(NamedTuple, Generic[S, R, A]):
     """Result of :meth:`StampPairer.offer_state`.
 
     ``arrival`` says what the node must do first: on ``REPEAT`` publish ``answer`` (the cached
-    answer) and stop; on ``REWIND`` restart its core (the pairer has already forgotten the old
-    run). Then, if ``pair`` is not ``None``, compute and publish the answer to it.
+    answer) and stop; on ``PAST`` reject the state (the pairer ignored it). Then, if ``pair``
+    is not ``None``, compute and publish the answer to it.
     """
 
     arrival: Arrival
@@ -131,12 +131,12 @@ class StampPairer(Generic[S, R, A]):
         return answered is None or (self.latest_ns is not None and self.latest_ns > answered)
 
     def offer_state(self, t_ns: int, state: S) -> StateArrival[S, R, A]:
-        """A state stamped ``t_ns`` (ns) arrived: repeat, rewind (restart) and/or pair it."""
+        """A state stamped ``t_ns`` (ns) arrived: repeat, reject (past) or pair it."""
         arrival = self.answers.arrival(t_ns)
         if arrival is Arrival.REPEAT:
             return StateArrival(arrival, None, self.answers.answer)
-        if arrival is Arrival.REWIND:
-            self.restart()
+        if arrival is Arrival.PAST:
+            return StateArrival(arrival, None, None)
         self.latest_ns = t_ns
         ref = self.refs.pop(t_ns, None)
         if ref is not None:

@@ -11,9 +11,13 @@ supervision).
 Supervision on top of the core's saturation and tilt fault (latched until ``~/reset_fault``):
 a stale ``joint_states`` or reference gives ERROR and zero torque, a lockstep wait only warns,
 the plant's ``finished`` on ``/diagnostics`` ends the run (rules and reasons:
-:class:`wip_control.core.watchdog.InputWatchdog`). States pair with references by stamp, a
-repeated stamp gets the identical answer again, a rewound one restarts the core
-(:class:`wip_control.core.pairing.StampPairer`).
+:class:`wip_control.core.watchdog.InputWatchdog`). Each ``joint_states`` must pass the time
+and plausibility gates (:class:`wip_control.core.gates.JointStateGate`: stamps advance, no
+restart on time going back, no state this vehicle cannot be in); states pair with references
+by stamp, a repeated stamp gets the identical answer again
+(:class:`wip_control.core.pairing.StampPairer`). Another publisher on an input topic is
+reported (WARN). The FAULT on ``/diagnostics`` is the supervisor's latch itself, so it always
+agrees with the torque sent.
 
 Gains (``adaptive.*`` except ``theta0``; ``baseline`` gains and ``model_error``) and
 ``safety.*`` may change at run time; they are validated and applied with ``set_gains``.
@@ -32,6 +36,7 @@ from std_srvs.srv import Trigger
 
 from wip_control.core.config import AdaptiveConfig, BaselineConfig
 from wip_control.core.counters import STALE_INPUTS
+from wip_control.core.gates import JointStateGate
 from wip_control.core.pairing import Arrival, Pair, StampPairer
 from wip_control.core.stack import (
     AdaptiveTorqueController,
@@ -55,7 +60,7 @@ from wip_control.wire.layouts import (
     WHEEL_TORQUE_LAYOUT,
 )
 from wip_sim.kinematics import Measurement
-from wip_sim.simulator import ns_to_s
+from wip_sim.simulator import ns_to_s, s_to_ns
 
 PLANT_NODE = 'plant'  # the node whose 'finished' diagnostics ends the run (same namespace)
 
@@ -89,10 +94,12 @@ class ControllerNode(StackNode):
                                                 qos.STATE_PUB_QOS)
         self.state_pub = self.create_publisher(Float64MultiArray, CONTROLLER_STATE,
                                                qos.STATE_PUB_QOS)
-        self.state_sub = self.create_subscription(JointState, JOINT_STATES, self._on_state,
-                                                  qos.STATE_QOS, raw=True)
-        self.ref_sub = self.create_subscription(Float64MultiArray, self.ref_topic, self._on_ref,
-                                                qos.STATE_QOS, raw=True)
+        self.state_sub = self.single_source(self.create_subscription(
+            JointState, JOINT_STATES, self._on_state, qos.STATE_QOS, raw=True))
+        self.ref_sub = self.single_source(self.create_subscription(
+            Float64MultiArray, self.ref_topic, self._on_ref, qos.STATE_QOS, raw=True))
+        self.gate = JointStateGate(s_to_ns(self.cfg.plausibility.stamp_horizon),
+                                   self.cfg.plausibility)
         self.create_service(Trigger, '~/reset_fault', self._on_reset_fault)
         # The plant reports the end of its run on /diagnostics ('finished'): after that, no
         # state is expected and its absence is not a stale input.
@@ -102,7 +109,7 @@ class ControllerNode(StackNode):
         self.pairer: StampPairer[Measurement, tuple[float, ...], Answer] = StampPairer()
         self.watch = InputWatchdog(self.cfg.safety.state_timeout, JOINT_STATES, self.ref_topic,
                                    time.monotonic())
-        self.fault = False
+        self.fault_logged = False
         self.saturated = 0
         self.watchdog = self.every(self.cfg.safety.state_timeout / 4.0, self._watchdog)
         self.get_logger().info(f'configuration:\n{self.params.describe()}')
@@ -128,9 +135,9 @@ class ControllerNode(StackNode):
     def _on_reset_fault(self, request: Trigger.Request, response: Trigger.Response) -> Any:
         was = self.core.supervisor.fault
         self.core.supervisor.reset()
-        self.fault = False
         response.success = True
         response.message = 'fault cleared' if was else 'no fault was latched'
+        self.fault_logged = False
         self.get_logger().info(response.message)
         self.diagnostics_changed()
         return response
@@ -145,17 +152,13 @@ class ControllerNode(StackNode):
 
     def _on_state(self, buf: bytes) -> None:
         decoded = self.decode_or_reject(self._joints.decode, buf, JOINT_STATES)
-        if decoded is None:
+        if decoded is None or not self.admit_state(self.gate, *decoded, JOINT_STATES):
             return
         self.watch.state_arrived(time.monotonic())
         got = self.pairer.offer_state(*decoded)
         if got.arrival is Arrival.REPEAT:  # a republished state: answer it again, identically
             self._publish(got.answer)
             return
-        if got.arrival is Arrival.REWIND:
-            self.get_logger().warning('joint_states time went back (a new run?): '
-                                      'restarting the controller')
-            self.core = self._make_core()
         if got.pair is not None:
             self._compute(got.pair)
 
@@ -187,8 +190,8 @@ class ControllerNode(StackNode):
         if was_stale is not None:
             self.get_logger().info(f'inputs fresh again after stale {was_stale}')
             self.diagnostics_changed()
-        if out.fault and not self.fault:
-            self.fault = True
+        if out.fault and not self.fault_logged:
+            self.fault_logged = True
             self.get_logger().error(f'FAULT: |tilt| = {abs(meas.tilt):.3f} rad beyond '
                                     f'safety.tilt_limit = {self.cfg.safety.tilt_limit} rad; '
                                     'zero torque until ~/reset_fault')
@@ -214,9 +217,10 @@ class ControllerNode(StackNode):
 
     def status(self) -> tuple[int, str, dict[str, Any]]:
         stale = self.watch.stale
-        values = {'fault': self.fault, 'saturated_steps': self.saturated,
+        fault = self.core.supervisor.fault  # the latch that decides the torque sent
+        values = {'fault': fault, 'saturated_steps': self.saturated,
                   'stale_input': stale or ''}
-        if self.fault:
+        if fault:
             return diagnostics.ERROR, 'FAULT: tilt beyond safety.tilt_limit, zero torque ' \
                 '(call ~/reset_fault)', values
         if stale is not None:

@@ -44,6 +44,7 @@ from wip_control.core.config import PlantConfig
 from wip_control.core.counters import LOCKSTEP_MISSES, OVERRUNS
 from wip_control.core.pacing import (
     LockstepGate,
+    realtime_torque_verdict,
     RealtimeStats,
     run_summary,
     RunClock,
@@ -61,6 +62,7 @@ from wip_control.wire.layouts import (
     WHEEL_TORQUE_CMD,
     WHEEL_TORQUE_LAYOUT,
 )
+from wip_sim.model import OMEGA, V, X, Y, YAW
 from wip_sim.simulator import ns_to_s, Simulator
 
 EXTRA = (
@@ -87,7 +89,7 @@ class PlantNode(StackNode):
         if self.get_parameter('use_sim_time').value:
             self.get_logger().warning('use_sim_time is true on the plant, which owns /clock; '
                                       'its own clock is not used for the simulation')
-        self.sim = Simulator(cfg.vehicle, cfg.disturbance, cfg.initial, cfg.sim)
+        self.sim = Simulator(cfg.vehicle, cfg.disturbance, cfg.initial, cfg.sim, cfg.drive)
         self.steps = cfg.sim.steps
         self.lockstep = cfg.sim.pacing == 'lockstep'
         self.autostart = bool(self.params.value('autostart'))
@@ -195,7 +197,7 @@ class PlantNode(StackNode):
         sim, (clock, joints, odom) = self.sim, self._codecs
         t_ns, x = sim.t_ns, sim.state
         data = (clock.encode(t_ns), joints.encode(t_ns, sim.measurement()),
-                odom.encode(t_ns, x[6], x[7], x[0], x[4], x[3]))
+                odom.encode(t_ns, x[X], x[Y], x[YAW], x[V], x[OMEGA]))
         self.state_bytes = data
         if sim.step_index % self.clock_every == 0:
             self.clock_pub.publish(data[0])
@@ -204,8 +206,7 @@ class PlantNode(StackNode):
         self.gate.published(t_ns, time.monotonic())
         if sim.fallen and not self.fell:
             self.fell = True
-            self.get_logger().warning(f'the vehicle fell at t = {sim.t:.4f} s (|tilt| = '
-                                      f'{abs(x[2]):.3f} > {self.cfg.sim.fall_tilt} rad)')
+            self.get_logger().warning(f'the vehicle fell at t = {sim.t:.4f} s: {sim.fall_reason}')
 
     def _republish_state(self) -> None:
         if self.state_bytes is not None:
@@ -214,13 +215,30 @@ class PlantNode(StackNode):
             self.odom_pub.publish(self.state_bytes[2])
             self.gate.republished(time.monotonic())
 
-    def _advance(self, tau_l: float, tau_r: float) -> None:
-        """The torque of the current state is known: step, or end after state N / a fall."""
+    def _advance(self, tau_l: float, tau_r: float, age_ns: int | None = 0) -> None:
+        """The torque of the current state is known: step, or end after state N / a fall.
+
+        ``age_ns``: plant time minus the torque's stamp (realtime; the drive's watchdog acts
+        on it), None before any torque arrived; 0 in lockstep (always the torque of the step).
+        """
         if self.sim.step_index >= self.steps or self.fell:
             self._finish()
             return
-        self.sim.step(tau_l, tau_r)
+        timed_out = self.sim.drive.timed_out
+        self.sim.step(tau_l, tau_r, age_ns)
+        if self.sim.drive.timed_out != timed_out:
+            self._log_drive_timeout()
         self._publish_state()
+
+    def _log_drive_timeout(self) -> None:
+        if self.sim.drive.timed_out:
+            self.get_logger().error(
+                f'no fresh {WHEEL_TORQUE_CMD} for drive.command_timeout = '
+                f'{self.cfg.drive.command_timeout} s: drive watchdog, '
+                f'{self.cfg.drive.timeout_action} torque')
+        else:
+            self.get_logger().info(f'{WHEEL_TORQUE_CMD} fresh again: drive watchdog cleared')
+        self.diagnostics_changed()
 
     def _on_torque(self, buf: bytes) -> None:
         values = self.decode_or_reject(self._torque.decode, buf, WHEEL_TORQUE_CMD)
@@ -228,6 +246,10 @@ class PlantNode(StackNode):
             return
         t_ns = codecs.stamp_ns_of(values)
         if not self.lockstep:
+            reason = realtime_torque_verdict(t_ns, self.latest_torque[2], self.sim.t_ns)
+            if reason is not None:
+                self.reject(WHEEL_TORQUE_CMD, reason)
+                return
             self.latest_torque = (values[1], values[2], t_ns)
         elif self.gate.accept(t_ns):  # else a repeated answer to a republished state, a stray
             self._advance(values[1], values[2])
@@ -238,7 +260,7 @@ class PlantNode(StackNode):
         tau_l, tau_r, stamp = self.latest_torque
         if self.timing.tick(late, self.sim.t_ns, stamp):
             self.counters[OVERRUNS] += 1
-        self._advance(tau_l, tau_r)
+        self._advance(tau_l, tau_r, None if stamp is None else self.sim.t_ns - stamp)
 
     def _finish(self) -> None:
         self.finished = True
@@ -259,11 +281,19 @@ class PlantNode(StackNode):
 
     def status(self) -> tuple[int, str, dict[str, Any]]:
         stats = self.run_stats()
-        stats['ignored_torques'] = self.gate.ignored
+        drive = self.sim.drive
+        stats.update(ignored_torques=self.gate.ignored, torque_limited_steps=drive.limited_count,
+                     refused_torques=drive.refused_count, drive_timeouts=drive.timeout_count,
+                     drive_timed_out=drive.timed_out)
         if self.exit_code:
             return diagnostics.ERROR, 'did not start', stats
         if self.fell:
-            return diagnostics.WARN, f'fell at t = {self.sim.t:.4f} s', stats
+            return diagnostics.WARN, f'fell at t = {self.sim.t:.4f} s: {self.sim.fall_reason}', \
+                stats
+        if drive.timed_out and not self.finished:
+            return diagnostics.ERROR, (f'drive watchdog: no fresh {WHEEL_TORQUE_CMD} for '
+                                       f'{self.cfg.drive.command_timeout} s, '
+                                       f'{self.cfg.drive.timeout_action} torque'), stats
         if self.finished:
             return diagnostics.OK, 'finished', stats
         if not self.started:

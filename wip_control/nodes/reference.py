@@ -2,8 +2,9 @@
 
 Subscribes ``tilt_reference``; for each sample publishes one ``reference_model``
 (:data:`~wip_control.wire.layouts.REFERENCE_MODEL_LAYOUT`) with the same stamp; a repeated stamp
-gets the identical answer again, an earlier one restarts the model
-(:class:`wip_control.core.pairing.AnswerCache`). The arithmetic is
+gets the identical answer again (:class:`wip_control.core.pairing.AnswerCache`), an earlier
+one or one too far ahead is rejected and counted (:class:`wip_control.core.gates.StampGate`:
+time never goes back within a run). The arithmetic is
 :class:`wip_control.core.stack.ReferenceGenerator` and
 :func:`wip_control.core.stack.reference_to_array`.
 Every parameter is read-only: the Riccati tables are computed once at start.
@@ -17,6 +18,7 @@ from typing import Any
 from std_msgs.msg import Float64MultiArray
 
 from wip_control.core.config import ReferenceConfig
+from wip_control.core.gates import Stamp, StampGate
 from wip_control.core.pairing import AnswerCache, Arrival
 from wip_control.core.stack import reference_to_array, ReferenceGenerator, TrajectorySample
 from wip_control.ros import codecs, qos, spin
@@ -27,6 +29,7 @@ from wip_control.wire.layouts import (
     TILT_REFERENCE,
     TILT_REFERENCE_LAYOUT,
 )
+from wip_sim.simulator import ns_to_s, s_to_ns
 
 
 class ReferenceNode(StackNode):
@@ -38,8 +41,9 @@ class ReferenceNode(StackNode):
         self._in = codecs.ArrayCodec(TILT_REFERENCE_LAYOUT)
         self._out = codecs.ArrayCodec(REFERENCE_MODEL_LAYOUT)
         self.pub = self.create_publisher(Float64MultiArray, REFERENCE_MODEL, qos.STATE_PUB_QOS)
-        self.sub = self.create_subscription(Float64MultiArray, TILT_REFERENCE, self._on_traj,
-                                            qos.STATE_QOS, raw=True)
+        self.sub = self.single_source(self.create_subscription(
+            Float64MultiArray, TILT_REFERENCE, self._on_traj, qos.STATE_QOS, raw=True))
+        self.stamps = StampGate(s_to_ns(self.cfg.plausibility.stamp_horizon))
         self.answers: AnswerCache[bytes] = AnswerCache()
         self.get_logger().info(f'configuration:\n{self.params.describe()}')
 
@@ -55,10 +59,12 @@ class ReferenceNode(StackNode):
         if arrival is Arrival.REPEAT:  # a repeated sample: answer it again, identically
             self.pub.publish(self.answers.answer)
             return
-        if arrival is Arrival.REWIND:
-            self.get_logger().warning('tilt_reference time went back (a new run?): '
-                                      'restarting the reference model')
-            self.core = ReferenceGenerator(self.cfg)
+        verdict = self.stamps.check(t_ns, self.get_clock().now().nanoseconds)
+        if verdict is not Stamp.NEW:
+            self.reject(TILT_REFERENCE, f'stamp {ns_to_s(t_ns):.9f} s: {verdict.value} '
+                        '(stamps advance; never a restart)')
+            return
+        self.stamps.commit(t_ns)
         sample = TrajectorySample(*values)
         data = self._out.encode(reference_to_array(sample.stamp, self.core.step(sample)))
         self.pub.publish(data)

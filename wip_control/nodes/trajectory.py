@@ -5,9 +5,11 @@ Subscribes ``joint_states`` and ``cmd_vel``; for every state publishes one ``til
 the AGICT internals and the command it applied, with its ``cmd_stale`` flag). It is the only
 consumer of ``cmd_vel``, so shaping and staleness are decided in one place: a command older than
 ``cmd_timeout`` (sim time, measured from its arrival on this node's ROS clock) is stale and
-ramped to zero by the shaper (:class:`wip_control.core.watchdog.CommandWatchdog`). A repeated
-state stamp gets the identical answer again, an earlier one restarts the generator
-(:class:`wip_control.core.pairing.AnswerCache`). The arithmetic is
+ramped to zero by the shaper (:class:`wip_control.core.watchdog.CommandWatchdog`). Each state must
+pass the time and plausibility gates (:class:`wip_control.core.gates.JointStateGate`); a
+repeated state stamp gets the identical answer again
+(:class:`wip_control.core.pairing.AnswerCache`). Commands are clamped by the speed limiter of
+the core (counted as ``commands_limited``). The arithmetic is
 :class:`wip_control.core.stack.TrajectoryGenerator`.
 """
 
@@ -22,13 +24,14 @@ from std_msgs.msg import Float64MultiArray
 
 from wip_control.core.config import TrajectoryConfig
 from wip_control.core.counters import STALE_INPUTS
+from wip_control.core.gates import JointStateGate
 from wip_control.core.pairing import AnswerCache, Arrival
 from wip_control.core.stack import TrajectoryGenerator
 from wip_control.core.watchdog import CommandWatchdog, Freshness
 from wip_control.ros import codecs, diagnostics, qos, spin
 from wip_control.ros.node import StackNode
 from wip_control.wire.layouts import CMD_VEL, JOINT_STATES, TILT_REFERENCE, TILT_REFERENCE_LAYOUT
-from wip_sim.simulator import ns_to_s
+from wip_sim.simulator import ns_to_s, s_to_ns
 
 
 class TrajectoryNode(StackNode):
@@ -41,8 +44,10 @@ class TrajectoryNode(StackNode):
         self._joints = codecs.JointStateCodec()
         self._out = codecs.ArrayCodec(TILT_REFERENCE_LAYOUT)
         self.pub = self.create_publisher(Float64MultiArray, TILT_REFERENCE, qos.STATE_PUB_QOS)
-        self.state_sub = self.create_subscription(JointState, JOINT_STATES, self._on_state,
-                                                  qos.STATE_QOS, raw=True)
+        self.state_sub = self.single_source(self.create_subscription(
+            JointState, JOINT_STATES, self._on_state, qos.STATE_QOS, raw=True))
+        self.gate = JointStateGate(s_to_ns(self.cfg.plausibility.stamp_horizon),
+                                   self.cfg.plausibility)
         self.cmd_sub = self.create_subscription(Twist, CMD_VEL, self._on_cmd,
                                                 qos.CMD_VEL_QOS)
         self.cmd_watch = CommandWatchdog(self.cfg.cmd_timeout)  # on this node's sim time
@@ -67,17 +72,13 @@ class TrajectoryNode(StackNode):
 
     def _on_state(self, buf: bytes) -> None:
         decoded = self.decode_or_reject(self._joints.decode, buf, JOINT_STATES)
-        if decoded is None:
+        if decoded is None or not self.admit_state(self.gate, *decoded, JOINT_STATES):
             return
         t_ns, meas = decoded
         arrival = self.answers.arrival(t_ns)
         if arrival is Arrival.REPEAT:  # a republished state: answer it again, identically
             self.pub.publish(self.answers.answer)
             return
-        if arrival is Arrival.REWIND:
-            self.get_logger().warning('joint_states time went back (a new run?): '
-                                      'restarting the generator')
-            self.core = TrajectoryGenerator(self.cfg)
         t = ns_to_s(t_ns)
         self._log_freshness(self.cmd_watch.check(t))
         sample = self.core.step(t, meas, *self.cmd_watch.current(), self.cmd_watch.stale)
@@ -95,7 +96,8 @@ class TrajectoryNode(StackNode):
 
     def status(self) -> tuple[int, str, dict[str, Any]]:
         received = self.cmd_watch.command is not None
-        values = {'cmd_received': received, 'cmd_stale': self.cmd_watch.stale}
+        values = {'cmd_received': received, 'cmd_stale': self.cmd_watch.stale,
+                  'commands_limited': self.core.limiter.clamped_count}
         if not received:
             return diagnostics.WARN, 'no cmd_vel received yet', values
         if self.cmd_watch.stale and self.answers.stamp_ns is not None:

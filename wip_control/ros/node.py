@@ -12,12 +12,14 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from wip_control.core.counters import COUNTERS, MESSAGES_REJECTED
-from wip_control.ros.diagnostics import diagnostic_array, OK
+from wip_control.core.gates import JointStateGate
+from wip_control.ros.diagnostics import diagnostic_array, OK, WARN
 from wip_control.ros.errors import InputError
 from wip_control.ros.params import NodeParameters
 from wip_control.ros.qos import DIAGNOSTICS_QOS
 from wip_control.ros.scheduler import Periodic
 from wip_control.wire.layouts import DEFAULT_NAMESPACE
+from wip_sim.kinematics import Measurement
 from wip_sim.simulator import ns_to_s
 
 UNWATCHED_TOPICS = ('/diagnostics', '/rosout', '/parameter_events')
@@ -55,6 +57,8 @@ class StackNode(Node):
         self._periodic: list[Periodic] = []
         self._throttle: dict[str, tuple[float, int]] = {}
         self._last_diag: tuple[Any, ...] | None = None
+        self._single_source: list[Any] = []  # subscriptions expecting exactly one publisher
+        self._others_seen: dict[str, int] = {}
         if 'use_sim_time' not in self._parameter_overrides:
             self.set_parameters([Parameter('use_sim_time', value=sim_time)])
         self.params = NodeParameters(self, config_cls, writable=writable, extra=extra,
@@ -108,6 +112,54 @@ class StackNode(Node):
             self.reject(topic, str(exc))
             return None
 
+    def admit_state(self, gate: JointStateGate, t_ns: int, meas: Measurement,
+                    topic: str) -> bool:
+        """Whether a decoded ``joint_states`` passes the time and plausibility gates
+        (:class:`~wip_control.core.gates.JointStateGate`, against this node's ROS clock);
+        a rejected one is counted and logged by :meth:`reject`."""
+        reason = gate.admit(t_ns, meas, self.get_clock().now().nanoseconds)
+        if reason is not None:
+            self.reject(topic, reason)
+            return False
+        return True
+
+    def single_source(self, subscription: Any) -> Any:
+        """Expect one publisher on ``subscription``'s topic: any other is reported (WARN on
+        ``/diagnostics``, ``other_publishers <topic>``, a log line naming the publishing
+        nodes). rclpy here gives no publisher GID per message (``take_message`` returns only
+        timestamps and sequence numbers), so messages cannot be attributed: the stamp and
+        plausibility gates are what keeps another publisher's messages out."""
+        self._single_source.append(subscription)
+        return subscription
+
+    def other_publishers(self) -> dict[str, int]:
+        """``{topic: number of publishers beyond the expected one}`` of the single sources."""
+        out = {}
+        for sub in self._single_source:
+            n = sub.get_publisher_count()
+            if n > 1:
+                out[sub.topic_name] = n - 1
+        if out != self._others_seen:
+            for topic, n in out.items():
+                if self._others_seen.get(topic) != n:
+                    names = sorted(f'{i.node_namespace.rstrip("/")}/{i.node_name}'
+                                   for i in self.get_publishers_info_by_topic(topic))
+                    self.get_logger().warning(f'{n + 1} publishers on {topic} (one expected): '
+                                              f'{", ".join(names)}')
+            self._others_seen = out
+        return out
+
+    def _status(self) -> tuple[int, str, dict[str, Any]]:
+        """:meth:`status`, raised to WARN while a single-source topic has other publishers."""
+        level, message, values = self.status()
+        others = self.other_publishers()
+        if others:
+            level = max(level, WARN)
+            message += '; ' + ', '.join(f'{n} other publisher(s) on {t}'
+                                        for t, n in others.items())
+            values = {**values, **{f'other_publishers {t}': n for t, n in others.items()}}
+        return level, message, values
+
     def warn_throttled(self, key: str, text: str, period: float = 5.0) -> None:
         now = time.monotonic()
         last, suppressed = self._throttle.get(key, (-math.inf, 0))
@@ -129,7 +181,7 @@ class StackNode(Node):
                 if p.topic_name not in UNWATCHED_TOPICS}
 
     def publish_diagnostics(self) -> None:
-        level, message, values = self.status()
+        level, message, values = self._status()
         ready = self.ready()
         matched = self.matched_subscribers()
         out: dict[str, Any] = {'ready': ready, **self.counters, **values,
@@ -141,7 +193,7 @@ class StackNode(Node):
 
     def diagnostics_changed(self) -> None:
         """Publish diagnostics now if level, message, readiness or publisher matches changed."""
-        level, message, _ = self.status()
+        level, message, _ = self._status()
         state = (level, message, self.ready(), tuple(sorted(self.matched_subscribers().items())))
         if self._last_diag != state:
             self.publish_diagnostics()
