@@ -14,18 +14,17 @@ Two independent signals, both cheap enough for every message:
   (``m >= 2``) means ``m - 1`` steps are missing from the stream, wherever they were lost
   (upstream node, DDS, recorder). ``Tc`` is estimated online as the smallest increment.
 
-:func:`float64_array_first` reads ``data[0]`` from the CDR bytes of a ``Float64MultiArray``,
-caching the header of the last message per topic so the common case is one byte comparison.
+:func:`float64_array_first` reads ``data[0]`` from the CDR bytes of a ``Float64MultiArray``
+with the one walker of those bytes (:mod:`wip_control.wire.cdr`); :class:`Float64ArrayFirst`
+caches the header of the last message per topic so the common case is one byte comparison.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-import struct
 
-_U32 = struct.Struct('<I')
-_F64 = struct.Struct('<d')
+from wip_control.wire import cdr
 
 
 @dataclass
@@ -106,49 +105,28 @@ class StampGapCounter:
 
 
 class Float64ArrayFirst:
-    """Reads ``data[0]`` of ``std_msgs/Float64MultiArray`` CDR bytes (little endian)."""
+    """Reads ``data[0]`` of ``std_msgs/Float64MultiArray`` CDR bytes, one cache per stream.
+
+    The bytes are walked by :class:`wip_control.wire.cdr.HeaderCache`: while the header repeats
+    (one publisher's stream) a message costs one bytes comparison.
+    """
 
     def __init__(self) -> None:
-        self._prefix = b''
-        self._offset = 0
+        self._headers = cdr.HeaderCache()
 
     def __call__(self, buffer: bytes) -> float | None:
-        """``data[0]``, or ``None`` for an empty or unsupported array."""
-        offset = self._offset
-        if offset and buffer[:offset] == self._prefix[:offset] and len(buffer) >= offset + 8:
-            return _F64.unpack_from(buffer, offset)[0]
-        offset = _first_offset(buffer)
-        if offset is None:
+        """``data[0]``, or ``None`` for an empty array or bytes that are not an array."""
+        try:
+            header = self._headers.header(buffer)
+        except cdr.CdrError:
             return None
-        self._prefix = bytes(buffer[:offset])
-        self._offset = offset
-        return _F64.unpack_from(buffer, offset)[0]
-
-
-def _first_offset(buffer: bytes) -> int | None:
-    """Byte offset of ``data[0]`` in the buffer (``None`` if empty, big endian, or short)."""
-    if len(buffer) < 8 or buffer[0] != 0 or buffer[1] != 1:
-        return None
-    try:
-        pos = 0
-        body = memoryview(buffer)[4:]
-        (count,) = _U32.unpack_from(body, pos)
-        pos += 4
-        for _ in range(count):
-            pos = (pos + 3) & ~3
-            (length,) = _U32.unpack_from(body, pos)
-            pos = ((pos + 4 + length) + 3 & ~3) + 8  # label, then size and stride
-        pos += 4  # data_offset
-        (n,) = _U32.unpack_from(body, pos)
-        pos = (pos + 4 + 7) & ~7
-    except struct.error:
-        return None
-    if n == 0 or pos + 8 > len(body):
-        return None
-    return pos + 4
+        return cdr.first_value(buffer, header) if header.count else None
 
 
 def float64_array_first(buffer: bytes) -> float | None:
     """``data[0]`` of one ``Float64MultiArray`` (no caching; see :class:`Float64ArrayFirst`)."""
-    offset = _first_offset(buffer)
-    return None if offset is None else _F64.unpack_from(buffer, offset)[0]
+    try:
+        header = cdr.parse_header(buffer)
+    except cdr.CdrError:
+        return None
+    return cdr.first_value(buffer, header) if header.count else None

@@ -4,9 +4,9 @@
 iterates messages in log-time order (ties in file order) as raw CDR bytes or decoded with the
 schemas stored in the file (``mcap-ros2-support``). :func:`float_array_fields` turns one of the
 stack's ``std_msgs/Float64MultiArray`` topics into ``{label: numpy array}`` using the labels the
-messages carry in ``layout.dim`` (see :mod:`wip_control.wire.layouts`); it decodes that type
-directly
-with NumPy (about 1.6x the generic decoder; reading the MCAP records dominates).
+messages carry in ``layout.dim`` (see :mod:`wip_control.wire.layouts`); it walks the bytes with
+:mod:`wip_control.wire.cdr` (a repeated header costs one comparison) and views the data with
+NumPy (about 1.6x the generic decoder; reading the MCAP records dominates).
 """
 
 from __future__ import annotations
@@ -24,6 +24,8 @@ from mcap.records import Channel, Schema
 from mcap.summary import Summary
 from mcap_ros2.decoder import DecoderFactory
 import numpy as np
+
+from wip_control.wire import cdr
 
 from .metadata import (
     BagError,
@@ -264,62 +266,24 @@ class Float64Array(NamedTuple):
     data: np.ndarray
 
 
-def _parse_float64_multiarray(buffer: bytes) -> tuple[tuple[str, ...], int, int, str]:
-    """Labels, byte offset of ``data[0]`` in ``buffer``, element count and byte order."""
-    if len(buffer) < 4:
-        raise BagError(f'Float64MultiArray: {len(buffer)} bytes is shorter than the header')
-    kind = buffer[1]
-    if buffer[0] != 0 or kind not in (0, 1):
-        raise BagError(f'Float64MultiArray: unsupported CDR encapsulation {buffer[:2].hex()}')
-    endian = '<' if kind == 1 else '>'
-    u32 = struct.Struct(endian + 'I')
-    body = memoryview(buffer)[4:]
-    try:
-        pos = 0
-        (count,) = u32.unpack_from(body, pos)
-        pos += 4
-        labels = []
-        for _ in range(count):
-            pos = (pos + 3) & ~3
-            (length,) = u32.unpack_from(body, pos)
-            pos += 4
-            raw = bytes(body[pos:pos + length])
-            if len(raw) != length:
-                raise BagError('Float64MultiArray: truncated label')
-            labels.append(raw[:-1].decode('utf-8') if length else '')
-            pos += length
-            pos = (pos + 3) & ~3
-            pos += 8  # size, stride
-        pos = (pos + 3) & ~3
-        pos += 4  # data_offset
-        pos = (pos + 3) & ~3
-        (n,) = u32.unpack_from(body, pos)
-        pos += 4
-        if n:
-            pos = (pos + 7) & ~7
-    except struct.error as exc:
-        raise BagError(f'Float64MultiArray: truncated buffer ({exc})') from None
-    if pos + 8 * n > len(body):
-        raise BagError(f'Float64MultiArray: {n} elements do not fit in {len(buffer)} bytes')
-    return tuple(labels), pos + 4, n, endian
-
-
 def decode_float64_multiarray(buffer: bytes) -> Float64Array:
-    """Decode the CDR bytes of one ``std_msgs/msg/Float64MultiArray``.
+    """Decode the CDR bytes of one ``std_msgs/msg/Float64MultiArray`` into NumPy.
 
-    Layout (alignment relative to the end of the 4-byte encapsulation header): ``uint32`` count
-    of ``layout.dim``; per dim ``string label`` (``uint32`` length incl. NUL, bytes),
-    ``uint32 size``, ``uint32 stride``; ``uint32 data_offset``; ``uint32`` count of ``data``;
-    ``float64`` elements aligned to 8.
+    The bytes are walked by :func:`wip_control.wire.cdr.parse_header` (the one definition of
+    that layout); this adds the NumPy view and the bag's error type.
 
     Raises
     ------
     BagError
         For a truncated buffer or an unsupported encapsulation.
     """
-    labels, offset, n, endian = _parse_float64_multiarray(buffer)
-    data = np.frombuffer(buffer, dtype=np.dtype(endian + 'f8'), count=n, offset=offset)
-    return Float64Array(labels, data.astype(np.float64))
+    try:
+        header = cdr.parse_header(buffer)
+    except cdr.CdrError as exc:
+        raise BagError(str(exc)) from None
+    dtype = np.dtype('<f8' if header.little_endian else '>f8')
+    data = np.frombuffer(buffer, dtype=dtype, count=header.count, offset=header.offset)
+    return Float64Array(header.labels, data.astype(np.float64))
 
 
 def float_array_fields(reader: BagReader, topic: str, *,
@@ -355,16 +319,17 @@ def float_array_fields(reader: BagReader, topic: str, *,
     labels: tuple[str, ...] | None = None
     rows: list[np.ndarray] = []
     times: list[int] = []
-    prefix = b''  # header bytes up to data[0] of the last fully parsed message
     dtype = np.dtype('<f8')
+    headers = cdr.HeaderCache()  # one comparison per message while the header repeats
+    last: cdr.ArrayHeader | None = None
     for index, message in enumerate(reader.messages([topic])):
         data = message.data
-        if (labels is not None and data[:len(prefix)] == prefix
-                and len(data) >= len(prefix) + 8 * len(labels)):
-            # Same layout, count and byte order as the last parsed message (a memcmp).
-            row = np.frombuffer(data, dtype=dtype, count=len(labels), offset=len(prefix))
-        else:
-            got, offset, n, endian = _parse_float64_multiarray(data)
+        try:
+            header = headers.header(data)
+        except cdr.CdrError as exc:
+            raise BagError(f'{topic}: message {index}: {exc}') from None
+        if header is not last:
+            got = header.labels
             if labels is None:
                 labels = got
                 if len(set(labels)) != len(labels):
@@ -372,12 +337,12 @@ def float_array_fields(reader: BagReader, topic: str, *,
             elif got != labels:
                 raise BagError(f'{topic}: message {index} has labels {got}, '
                                f'the first message {labels}')
-            if n != len(labels):
-                raise BagError(f'{topic}: message {index} has {n} values for '
+            if header.count != len(labels):
+                raise BagError(f'{topic}: message {index} has {header.count} values for '
                                f'{len(labels)} labels')
-            dtype = np.dtype(endian + 'f8')
-            row = np.frombuffer(data, dtype=dtype, count=n, offset=offset)
-            prefix = bytes(data[:offset])
+            dtype = np.dtype('<f8' if header.little_endian else '>f8')
+            last = header
+        row = np.frombuffer(data, dtype=dtype, count=header.count, offset=header.offset)
         rows.append(row)
         times.append(message.log_time_ns)
     if labels is None:

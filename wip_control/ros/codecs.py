@@ -8,8 +8,10 @@ of a prototype message, serialized by rclpy itself) has fixed slots for the valu
 so encoding is one ``struct.pack_into`` and decoding one ``struct.unpack_from``; the bytes are
 what ``serialize_message`` writes for the same message, with the alignment padding (which Fast
 CDR leaves uninitialised) zeroed. Bytes that do not match the template (another publisher's
-padding, a different joint order) fall back to ``deserialize_message`` and a full check, so any
-valid message is accepted. Measured here: ``serialize_message`` of a 27-field labelled
+padding, a different joint order) fall back to a full walk and check, so any valid message is
+accepted: ``Float64MultiArray`` bytes through :mod:`wip_control.wire.cdr` (the one walker of
+that type, also used by the bag reader and the recorder), the other types through
+``deserialize_message``. Measured here: ``serialize_message`` of a 27-field labelled
 ``Float64MultiArray`` costs ~85 us and ``deserialize_message`` ~120 us; the template costs
 3-5 us each way.
 
@@ -34,6 +36,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from wip_control.ros.errors import InputError
+from wip_control.wire import cdr
 from wip_control.wire.layouts import (
     ArrayLayout,
     BASE_FRAME,
@@ -234,12 +237,15 @@ class ArrayCodec:
         """
         if self._tpl.matches(buf):
             values = self._struct.unpack_from(buf, self._offset)
-        else:
+        else:  # any other valid encoding: the one walker of these bytes, then the layout
             try:
-                msg = deserialize_message(buf, Float64MultiArray)
-            except Exception as exc:  # rclpy raises plain Exception subclasses
+                array = cdr.decode(buf)
+            except cdr.CdrError as exc:
                 raise InputError(f'not a Float64MultiArray: {exc}') from exc
-            values = self.check_message(msg)
+            reason = cdr.layout_mismatch(array.labels, len(array.data), self.layout)
+            if reason is not None:
+                raise InputError(reason)
+            values = array.data
         if finite and not all(map(math.isfinite, values)):
             raise InputError(f'{self.layout.topic}: non-finite value in '
                              f'{_nonfinite_fields(self.layout.names, values)}')
@@ -247,13 +253,10 @@ class ArrayCodec:
 
     def check_message(self, msg: Float64MultiArray) -> tuple[float, ...]:
         """Values of a message object after checking labels and length."""
-        labels = tuple(d.label for d in msg.layout.dim)
-        if labels != self.layout.labels:
-            raise InputError(f'{self.layout.topic}: layout labels {list(labels)[:4]}... do not '
-                             f'match the documented layout {list(self.layout.labels)[:4]}...')
-        if len(msg.data) != self.size:
-            raise InputError(f'{self.layout.topic}: {len(msg.data)} elements, expected '
-                             f'{self.size}')
+        reason = cdr.layout_mismatch([d.label for d in msg.layout.dim], len(msg.data),
+                                     self.layout)
+        if reason is not None:
+            raise InputError(reason)
         return tuple(float(v) for v in msg.data)
 
 
