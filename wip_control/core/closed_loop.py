@@ -10,8 +10,9 @@
   controllers' internal states advance by explicit Euler between samples, so the sampled form
   converges to the continuous one as ``Tc -> 0`` (first order).
 
-Both return a :class:`RunResult` with the time series of every signal of Figs 5-10 and the
-metrics of :mod:`wip_control.core.metrics`.
+Both return a :class:`RunResult` with the time series of every signal of Figs 5-10 (one
+:class:`~wip_control.core.signals.SignalRow` per step) and the metrics of
+:mod:`wip_control.core.metrics`.
 """
 
 from __future__ import annotations
@@ -32,6 +33,12 @@ from wip_control.core.honn import AGICT, DesiredForward
 from wip_control.core.honn import initial_state as agict_initial_state
 from wip_control.core.metrics import compute_metrics
 from wip_control.core.reference_model import LQRReferenceModel
+from wip_control.core.signals import (
+    plant_state,
+    SignalRow,
+    signals_from_rows,
+    step_signals,
+)
 from wip_control.core.stack import (
     AdaptiveTorqueController,
     BaselineTorqueController,
@@ -50,11 +57,6 @@ from wip_sim.simulator import Simulator
 
 MODES = ('continuous', 'sampled')
 
-# Recorded signals, one value per sample (SI units; see README for the figure mapping).
-SIGNALS = ('t',) + STATE_NAMES + (
-    'yaw_d', 'yaw_rate_d', 'tilt_d', 'tilt_rate_d', 'tilt_acc_d', 'x_d', 'v_d', 'x_r', 'v_r',
-    'w_norm', 'z_yaw', 'z_tilt', 'theta_hat_0', 'theta_hat_1', 'theta_hat_2', 'theta_hat_3',
-    'tau1', 'tau2', 'tau_left', 'tau_right', 'cmd_v', 'cmd_omega')
 
 CommandSource = Callable[[int, float], tuple[float, float]]
 
@@ -81,10 +83,9 @@ def _with_duration(cfg: StackConfig, duration: float | None) -> StackConfig:
     return replace(cfg, plant=plant)
 
 
-def _finish(name: str, controller: str, mode: str, rows: list[list[float]], fell: bool,
+def _finish(name: str, controller: str, mode: str, rows: list[SignalRow], fell: bool,
             wall: float, setup: float, steps: int) -> RunResult:
-    data = np.array(rows, dtype=float).reshape(-1, len(SIGNALS))
-    signals = {k: data[:, i] for i, k in enumerate(SIGNALS)}
+    signals = signals_from_rows(rows)
     return RunResult(name, controller, mode, signals, fell, compute_metrics(signals, fell),
                      wall, setup, steps)
 
@@ -125,7 +126,7 @@ def run_sampled(cfg: StackConfig, controller: str = 'adaptive', duration: float 
     else:
         ctrl = BaselineTorqueController(cfg.baseline_controller)
     steps = p.sim.steps
-    rows: list[list[float]] = []
+    rows: list[SignalRow] = []
     fell = False
     t_start = time.perf_counter()
     for k in range(steps + 1):
@@ -137,11 +138,7 @@ def run_sampled(cfg: StackConfig, controller: str = 'adaptive', duration: float 
             out = ctrl.step(t, meas, ref_gen.step(ts))  # type: ignore[arg-type]
         else:
             out = ctrl.step(t, meas, ts)  # type: ignore[arg-type]
-        x = sim.state
-        rows.append([t, *x, ts.yaw_d, ts.yaw_rate_d, ts.tilt_d, ts.tilt_rate_d, ts.tilt_acc_d,
-                     ts.x_d, ts.v_d, ts.x_r, ts.v_r, ts.w_norm, out.z_yaw, out.z_tilt,
-                     out.theta_hat_0, out.theta_hat_1, out.theta_hat_2, out.theta_hat_3,
-                     out.tau1, out.tau2, out.tau_left, out.tau_right, v_cmd, w_cmd])
+        rows.append(step_signals(t, *plant_state(sim.state), ts, out))
         if sim.fallen:
             fell = True
             break
@@ -184,7 +181,7 @@ def run_continuous(cfg: StackConfig, controller: str = 'adaptive',
     i_c, i_a, i_s = n_p, n_p + n_c, n_p + n_c + n_a
     X = np.concatenate([x0, c_state0, a_state0, s_state0])
 
-    def evaluate(t: float, X: np.ndarray) -> tuple[np.ndarray, list[float]]:
+    def evaluate(t: float, X: np.ndarray) -> tuple[np.ndarray, SignalRow]:
         x = X[:n_p]
         yaw, s, tilt, omega, v, tilt_rate = x[0], x[1], x[2], x[3], x[4], x[5]
         v_cmd, w_cmd = profile(t)
@@ -209,14 +206,18 @@ def run_continuous(cfg: StackConfig, controller: str = 'adaptive',
         u1, u2 = generalized_from_wheel_torques(tau_l, tau_r, geometry)
         fd = generalized_disturbance(t, yaw, dist)
         x_dot = state_derivative(x, u1, u2, fd, vehicle)
-        row = [t, *x, d.yaw_d, d.yaw_rate_d, g.tilt_d, g.tilt_rate_d, g.tilt_acc_d, d.x_d,
-               d.v_d, g.x_r, g.v_r, g.w_norm, z[0], z[1], *theta, tau1, tau2, tau_l, tau_r,
-               v_cmd, w_cmd]
+        row = SignalRow(
+            t, **dict(zip(STATE_NAMES, x, strict=True)), yaw_d=d.yaw_d,
+            yaw_rate_d=d.yaw_rate_d, tilt_d=g.tilt_d, tilt_rate_d=g.tilt_rate_d,
+            tilt_acc_d=g.tilt_acc_d, x_d=d.x_d, v_d=d.v_d, x_r=g.x_r, v_r=g.v_r,
+            w_norm=g.w_norm, z_yaw=z[0], z_tilt=z[1], theta_hat_0=theta[0],
+            theta_hat_1=theta[1], theta_hat_2=theta[2], theta_hat_3=theta[3], tau1=tau1,
+            tau2=tau2, tau_left=tau_l, tau_right=tau_r, cmd_v=v_cmd, cmd_omega=w_cmd)
         return np.concatenate([x_dot, c_dot, g.state_dot, s_dot]), row
 
     dt = p.sim.continuous_step or p.sim.control_period
     steps = int(round(p.sim.duration / dt))
-    rows: list[list[float]] = []
+    rows: list[SignalRow] = []
     fell = False
     t_start = time.perf_counter()
     for k in range(steps + 1):

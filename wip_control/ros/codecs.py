@@ -46,6 +46,7 @@ from wip_control.wire.layouts import (
     RIGHT_WHEEL_JOINT,
     TILT_JOINT,
 )
+from wip_control.wire.signals import yaw_from_quaternion
 from wip_sim.kinematics import Measurement
 from wip_sim.simulator import s_to_ns
 
@@ -389,19 +390,23 @@ class OdometryCodec:
         return bytes(buf)
 
     def decode(self, buf: bytes) -> tuple[int, float, float, float, float, float]:
-        """``(t_ns, x, y, yaw, v, omega)`` of a serialized odometry message."""
+        """``(t_ns, x, y, yaw, v, omega)`` of a serialized odometry message.
+
+        :class:`InputError` for bytes that are not an ``Odometry``."""
         if self._tpl.matches(buf):
             sec, nsec = struct.unpack_from('<iI', buf, self._stamp_off)
             x, y, _, qx, qy, qz, qw = struct.unpack_from('<7d', buf, self._pose)
             v, _, _, _, _, omega = struct.unpack_from('<6d', buf, self._twist)
         else:
-            msg = deserialize_message(buf, Odometry)
+            try:
+                msg = deserialize_message(buf, Odometry)
+            except Exception as exc:  # rclpy raises plain Exception subclasses
+                raise InputError(f'not an Odometry: {exc}') from exc
             sec, nsec = msg.header.stamp.sec, msg.header.stamp.nanosec
             p, q = msg.pose.pose.position, msg.pose.pose.orientation
             x, y, qx, qy, qz, qw = p.x, p.y, q.x, q.y, q.z, q.w
             v, omega = msg.twist.twist.linear.x, msg.twist.twist.angular.z
-        yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-        return stamp_to_ns(sec, nsec), x, y, yaw, v, omega
+        return stamp_to_ns(sec, nsec), x, y, yaw_from_quaternion(qx, qy, qz, qw), v, omega
 
 
 class ClockCodec:

@@ -25,7 +25,6 @@ from dataclasses import dataclass, field
 import datetime as dt
 import importlib.util
 import json
-import math
 import os
 from pathlib import Path
 import sys
@@ -34,7 +33,6 @@ from typing import Any
 
 import numpy as np
 
-from wip_control.core.closed_loop import SIGNALS
 from wip_control.core.config import (
     ConfigError,
     CONTROLLERS,
@@ -44,20 +42,20 @@ from wip_control.core.config import (
 )
 from wip_control.core.metrics import compute_metrics, format_table
 from wip_control.tools import graph, processes
+from wip_control.wire import cdr
 from wip_control.wire.layouts import (
     CONTROLLER_STATE,
-    CONTROLLER_STATE_LAYOUT,
     DEFAULT_NAMESPACE,
     JOINT_STATES,
     ODOM,
     REFERENCE_MODEL,
     resolve,
     TILT_REFERENCE,
-    TILT_REFERENCE_LAYOUT,
     TOPIC_TYPES,
     WHEEL_TORQUE_CMD,
 )
-from wip_sim.kinematics import body_state, Geometry, Measurement
+from wip_control.wire.signals import array_stamp_ns, OdomSample, RunSteps, SignalAssembler
+from wip_sim.kinematics import Geometry
 from wip_sim.simulator import PACING
 
 STOP_TIMEOUT = 5.0  # s per escalation stage (SIGINT -> SIGTERM -> SIGKILL), as ros2 launch
@@ -201,84 +199,31 @@ def _message_class(type_name: str) -> type:
 # ---------------------------------------------------------------------------------------------
 # Turning what was collected into per-step arrays and the closed_loop signals.
 
-@dataclass
-class Collected:
-    """Per-step data of a graph run, joined by stamp (first message of each stamp)."""
+def assemble(raw: dict[str, list[bytes]], geometry: Geometry) -> RunSteps:
+    """Decode the collected bytes and join them by stamp (:mod:`wip_control.wire.signals`).
 
-    t_ns: np.ndarray                      # (N,) int64
-    joints: np.ndarray                    # (N, 8) Measurement fields
-    odom: np.ndarray                      # (N, 5) x, y, yaw, v, omega
-    tilt_reference: np.ndarray            # (N, 18)
-    controller_state: np.ndarray          # (N, 17)
-    torque: np.ndarray                    # (N, 3) stamp, tau_left, tau_right (controller)
-    signals: dict[str, np.ndarray] = field(default_factory=dict)
-    incomplete: int = 0                   # states without every message
-
-    def save(self, path: Path) -> None:
-        np.savez(path, t_ns=self.t_ns, joints=self.joints, odom=self.odom,
-                 tilt_reference=self.tilt_reference, controller_state=self.controller_state,
-                 torque=self.torque, **{f'signal_{k}': v for k, v in self.signals.items()})
-
-
-def assemble(raw: dict[str, list[bytes]], geometry: Geometry) -> Collected:
-    """Decode the collected bytes and join them by stamp into per-step arrays."""
+    ``joint_states`` and ``odom`` are decoded by the rclpy codecs, the arrays by the wire
+    assembler itself; a message either refuses is counted in ``rejected``, never raised.
+    """
     from wip_control.ros import codecs, errors
+    assembler = SignalAssembler(geometry)
     joints_c, odom_c = codecs.JointStateCodec(), codecs.OdometryCodec()
-    tilt_c = codecs.ArrayCodec(TILT_REFERENCE_LAYOUT)
-    cstate_c = codecs.ArrayCodec(CONTROLLER_STATE_LAYOUT)
-
-    def by_stamp(items: list[bytes], decode: Callable[[bytes], tuple[int, Any]]) -> dict:
-        out: dict[int, Any] = {}
-        for buf in items:
-            try:
-                t_ns, value = decode(buf)
-            except errors.InputError:
-                continue
-            out.setdefault(t_ns, value)
-        return out
-
-    joints = by_stamp(raw[JOINT_STATES], joints_c.decode)
-    odom = by_stamp(raw[ODOM], lambda b: (lambda r: (r[0], r[1:]))(odom_c.decode(b)))
-
-    def arr(codec: Any) -> Callable[[bytes], tuple[int, Any]]:
-        def decode(buf: bytes) -> tuple[int, Any]:
-            values = codec.decode(buf, finite=False)
-            return codecs.stamp_ns_of(values), values
-        return decode
-
-    tilt = by_stamp(raw[TILT_REFERENCE], arr(tilt_c))
-    cstate = by_stamp(raw[CONTROLLER_STATE], arr(cstate_c))
-    stamps = sorted(joints)
-    complete = [t for t in stamps if t in odom and t in tilt and t in cstate]
-    n = len(complete)
-    nan = math.nan
-    out = Collected(
-        t_ns=np.array(complete, dtype=np.int64),
-        joints=np.array([joints[t] for t in complete], dtype=float).reshape(n, 8),
-        odom=np.array([odom[t] for t in complete], dtype=float).reshape(n, 5),
-        tilt_reference=np.array([tilt[t] for t in complete], dtype=float).reshape(
-            n, len(TILT_REFERENCE_LAYOUT)),
-        controller_state=np.array([cstate[t] for t in complete], dtype=float).reshape(
-            n, len(CONTROLLER_STATE_LAYOUT)),
-        torque=np.zeros((n, 3)), incomplete=len(stamps) - n)
-    ti, ci = TILT_REFERENCE_LAYOUT.index, CONTROLLER_STATE_LAYOUT.index
-    out.torque = out.controller_state[:, [ci('stamp'), ci('tau_left'), ci('tau_right')]]
-    rows = []
-    for k, t_ns in enumerate(complete):
-        b = body_state(Measurement(*out.joints[k]), geometry)
-        tr, cs, od = out.tilt_reference[k], out.controller_state[k], out.odom[k]
-        rows.append([t_ns / 1e9, b.yaw, b.s, b.tilt, b.omega, b.v, b.tilt_rate, od[0], od[1],
-                     tr[ti('yaw_d')], tr[ti('yaw_rate_d')], tr[ti('tilt_d')],
-                     tr[ti('tilt_rate_d')], tr[ti('tilt_acc_d')], tr[ti('x_d')], tr[ti('v_d')],
-                     tr[ti('x_r')], tr[ti('v_r')], tr[ti('w_norm')], cs[ci('z_yaw')],
-                     cs[ci('z_tilt')], cs[ci('theta_hat_0')], cs[ci('theta_hat_1')],
-                     cs[ci('theta_hat_2')], cs[ci('theta_hat_3')], cs[ci('tau1')],
-                     cs[ci('tau2')], cs[ci('tau_left')], cs[ci('tau_right')], tr[ti('cmd_v')],
-                     tr[ti('cmd_omega')]])
-    data = np.array(rows, dtype=float).reshape(-1, len(SIGNALS)) if rows else \
-        np.full((0, len(SIGNALS)), nan)
-    out.signals = {k: data[:, i] for i, k in enumerate(SIGNALS)}
-    return out
+    for buf in raw[JOINT_STATES]:
+        try:
+            assembler.add_joint_state(*joints_c.decode(buf))
+        except errors.InputError:
+            assembler.reject(JOINT_STATES)
+    for buf in raw[ODOM]:
+        try:
+            t_ns, *odom = odom_c.decode(buf)
+        except errors.InputError:
+            assembler.reject(ODOM)
+            continue
+        assembler.add_odom(t_ns, OdomSample(*odom))
+    for topic in (TILT_REFERENCE, CONTROLLER_STATE):
+        for buf in raw[topic]:
+            assembler.add_array(topic, buf)
+    return assembler.result()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -478,18 +423,16 @@ class _Run:
         if plant.proc.returncode != 0:
             raise BringupError(self._describe_death(self.plant_proc))
         # The plant ended after the torque of its last state: take what is still in flight.
-        cstate_c = self.collector.codecs.ArrayCodec(CONTROLLER_STATE_LAYOUT)
+        headers = cdr.HeaderCache()
         last_ns = self.cfg.plant.sim.steps * self.cfg.plant.sim.period_ns
         lockstep = self.cfg.plant.sim.pacing == 'lockstep'
         deadline = time.monotonic() + (DRAIN_TIMEOUT if lockstep else 0.5)
 
         def have_last() -> bool:
             for buf in reversed(collector.raw[CONTROLLER_STATE][-10:]):
-                try:
-                    if self.collector.codecs.stamp_ns_of(cstate_c.decode(buf, False)) >= last_ns:
-                        return True
-                except self.collector.errors.InputError:
-                    continue
+                t_ns = array_stamp_ns(buf, headers)
+                if t_ns is not None and t_ns >= last_ns:
+                    return True
             return False
 
         while time.monotonic() < deadline and not (lockstep and have_last()):

@@ -1,6 +1,6 @@
 """The paper's Figs 5-10 from run signals (no rclpy; matplotlib with the Agg backend).
 
-Each run is a dict of equally long arrays named as :data:`wip_control.core.closed_loop.SIGNALS`
+Each run is a dict of equally long arrays named as :data:`wip_control.core.signals.SIGNALS`
 (``t``, ``yaw``, ``yaw_d``, ...). Several runs are overlaid on each figure, as the paper
 compares the adaptive controller with the model-based baseline.
 """

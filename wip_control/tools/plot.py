@@ -2,12 +2,15 @@
 
     wip-plot BAG [BAG ...] --out DIR [--names NAME ...] [--config FILE]
 
-Each bag is turned into the same signals as the in-process loop (:data:`closed_loop.SIGNALS`):
-``joint_states`` gives yaw, forward displacement and their rates through the wheel kinematics
-(the controllers' own reconstruction), ``odom`` the ground track, ``tilt_reference`` the
-desired trajectory and generator internals, ``controller_state`` the controller internals and
-torques. Rows are matched by stamp (every message of one control step carries the stamp of the
-state it was computed from); steps missing any of those topics are left out. Vehicle geometry
+Each bag is turned into the same signals as the in-process loop
+(:data:`wip_control.core.signals.SIGNALS`) by the assembler that ``wip-bringup`` uses too
+(:class:`wip_control.wire.signals.SignalAssembler`): ``joint_states`` gives yaw, forward
+displacement and their rates through the wheel kinematics (the controllers' own
+reconstruction), ``odom`` the ground track, ``tilt_reference`` the desired trajectory and
+generator internals, ``controller_state`` the controller internals and torques. Rows are
+matched by stamp (every message of one control step carries the stamp of the state it was
+computed from); steps missing any of those topics are left out, and array messages that are
+malformed or not in the documented layout are counted as rejected and left out. Vehicle geometry
 and the fall limit come from the run parameters stored in the bag (``--config`` otherwise).
 Metrics: :func:`wip_control.core.metrics.compute_metrics`, the same as ``wip-paper``.
 """
@@ -24,18 +27,18 @@ from typing import Any
 import numpy as np
 
 from wip_control.bag.metadata import BagError
-from wip_control.bag.reader import BagReader, float_array_fields
-from wip_control.core.closed_loop import SIGNALS
+from wip_control.bag.reader import BagReader
 from wip_control.core.config import ConfigError, load_config, StackConfig
 from wip_control.core.metrics import compute_metrics, format_table, markdown_table
 from wip_control.wire.layouts import (
-    CONTROLLER_STATE_LAYOUT,
+    CONTROLLER_STATE,
     JOINT_NAMES,
     JOINT_STATES,
     ODOM,
-    TILT_REFERENCE_LAYOUT,
+    TILT_REFERENCE,
 )
-from wip_sim.kinematics import body_from_wheel
+from wip_control.wire.signals import OdomSample, RunSteps, SignalAssembler, yaw_from_quaternion
+from wip_sim.kinematics import Measurement
 
 RUN_PARAMETERS_KEY = 'wip_control.run_parameters'
 
@@ -64,85 +67,58 @@ def run_config(reader: BagReader, fallback: str | Path | None = None) -> StackCo
     raise BagError(f'{reader.path}: the bag stores no run parameters; pass --config')
 
 
-def _by_label(fields: dict[str, np.ndarray], layout) -> dict[str, np.ndarray]:
-    out = {}
-    for f in layout.fields:
-        if f.label not in fields:
-            raise BagError(f'{layout.topic}: no field labelled {f.label!r}; '
-                           f'labels are {list(fields)}')
-        out[f.name] = fields[f.label]
-    return out
+def _measurement(msg: Any, topic: str) -> Measurement:
+    """The plant's measurement in a decoded ``JointState`` (joints found by name)."""
+    names = list(msg.name)
+    try:
+        il, ir, it = (names.index(j) for j in JOINT_NAMES)
+    except ValueError:
+        raise BagError(f'{topic}: joints {names}, expected {list(JOINT_NAMES)}') from None
+    effort = list(msg.effort) if len(msg.effort) else [0.0] * len(names)
+    return Measurement(msg.position[il], msg.position[ir], msg.velocity[il], msg.velocity[ir],
+                       msg.position[it], msg.velocity[it], effort[il], effort[ir])
 
 
-def _stamp_ns(seconds: np.ndarray) -> np.ndarray:
-    return np.round(np.asarray(seconds) * 1e9).astype(np.int64)
+def _stamp_ns(msg: Any) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
-def bag_signals(path: str | Path, config: str | Path | None = None
-                ) -> tuple[dict[str, np.ndarray], bool, StackConfig]:
-    """Signals of one recorded run (:data:`SIGNALS` names), whether it fell, and its config."""
+def bag_steps(path: str | Path, config: str | Path | None = None
+              ) -> tuple[RunSteps, StackConfig]:
+    """Per-step data of one recorded run (:mod:`wip_control.wire.signals`) and its config."""
     with BagReader(path) as reader:
         cfg = run_config(reader, config)
         ns = _namespace(reader)
         geometry = cfg.trajectory_generator.geometry  # what the controllers reconstruct with
-        js_t, js_rows = [], []
-        for m in reader.decoded([f'{ns}/{JOINT_STATES}']):
-            msg = m.message
-            names = list(msg.name)
-            try:
-                idx = [names.index(j) for j in JOINT_NAMES]
-            except ValueError:
-                raise BagError(f'{ns}/{JOINT_STATES}: joints {names}, expected '
-                               f'{list(JOINT_NAMES)}') from None
-            pl, pr, pt = (msg.position[i] for i in idx)
-            wl, wr, wt = (msg.velocity[i] for i in idx)
-            yaw, s = body_from_wheel(pl, pr, geometry)
-            omega, v = body_from_wheel(wl, wr, geometry)
-            js_t.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
-            js_rows.append((yaw, s, pt, omega, v, wt))
-        odom_t, odom_xy = [], []
-        if f'{ns}/{ODOM}' in reader.topics:
+        has_odom = f'{ns}/{ODOM}' in reader.topics
+        assembler = SignalAssembler(geometry, odom=has_odom)
+        joints = f'{ns}/{JOINT_STATES}'
+        for m in reader.decoded([joints]):
+            assembler.add_joint_state(_stamp_ns(m.message), _measurement(m.message, joints))
+        if has_odom:
             for m in reader.decoded([f'{ns}/{ODOM}']):
                 msg = m.message
-                odom_t.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
-                odom_xy.append((msg.pose.pose.position.x, msg.pose.pose.position.y))
-        traj = _by_label(float_array_fields(reader, f'{ns}/{TILT_REFERENCE_LAYOUT.topic}'),
-                         TILT_REFERENCE_LAYOUT)
-        ctrl = _by_label(float_array_fields(reader, f'{ns}/{CONTROLLER_STATE_LAYOUT.topic}'),
-                         CONTROLLER_STATE_LAYOUT)
-    if not js_rows:
-        raise BagError(f'{path}: no {JOINT_STATES} messages')
-    # Match every topic to the joint_states stamps (integer ns: exact).
-    js_ns = np.asarray(js_t, dtype=np.int64)
-    order = np.argsort(js_ns, kind='stable')
-    js_ns = js_ns[order]
-    js = np.asarray(js_rows)[order]
-    keep = np.ones(len(js_ns), dtype=bool)
+                p, q, tw = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist
+                assembler.add_odom(_stamp_ns(msg), OdomSample(
+                    p.x, p.y, yaw_from_quaternion(q.x, q.y, q.z, q.w), tw.linear.x,
+                    tw.angular.z))
+        for topic in (TILT_REFERENCE, CONTROLLER_STATE):
+            for m in reader.messages([f'{ns}/{topic}']):
+                assembler.add_array(topic, m.data)
+    steps = assembler.result()
+    if not len(steps.t_ns):
+        raise BagError(f'{path}: no complete step (joint_states, tilt_reference, '
+                       f'controller_state{", odom" if has_odom else ""} of one stamp); '
+                       f'rejected messages: {steps.rejected}')
+    return steps, cfg
 
-    def align(stamps_ns: np.ndarray) -> np.ndarray:
-        pos = {int(s): i for i, s in enumerate(stamps_ns)}  # last one wins on a duplicate
-        idx = np.array([pos.get(int(s), -1) for s in js_ns])
-        keep[idx < 0] = False
-        return idx
 
-    i_traj = align(_stamp_ns(traj['stamp']))
-    i_ctrl = align(_stamp_ns(ctrl['stamp']))
-    i_odom = align(np.asarray(odom_t, dtype=np.int64)) if odom_t else None
-    sig: dict[str, np.ndarray] = {'t': js_ns / 1e9}
-    for j, name in enumerate(('yaw', 's', 'tilt', 'omega', 'v', 'tilt_rate')):
-        sig[name] = js[:, j]
-    xy = np.asarray(odom_xy) if odom_xy else None
-    sig['x'] = xy[i_odom, 0] if xy is not None else np.full(len(js_ns), np.nan)
-    sig['y'] = xy[i_odom, 1] if xy is not None else np.full(len(js_ns), np.nan)
-    for name in ('yaw_d', 'yaw_rate_d', 'tilt_d', 'tilt_rate_d', 'tilt_acc_d', 'x_d', 'v_d',
-                 'x_r', 'v_r', 'w_norm', 'cmd_v', 'cmd_omega'):
-        sig[name] = traj[name][i_traj]
-    for name in ('z_yaw', 'z_tilt', 'theta_hat_0', 'theta_hat_1', 'theta_hat_2',
-                 'theta_hat_3', 'tau1', 'tau2', 'tau_left', 'tau_right'):
-        sig[name] = ctrl[name][i_ctrl]
-    if i_odom is not None:
-        keep &= i_odom >= 0
-    signals = {k: sig[k][keep] for k in SIGNALS}
+def bag_signals(path: str | Path, config: str | Path | None = None
+                ) -> tuple[dict[str, np.ndarray], bool, StackConfig]:
+    """Signals of one recorded run (:data:`~wip_control.core.signals.SIGNALS`), whether it
+    fell, and its config."""
+    steps, cfg = bag_steps(path, config)
+    signals = steps.signals
     fell = bool(np.any(np.abs(signals['tilt']) > cfg.plant.sim.fall_tilt))
     return signals, fell, cfg
 
