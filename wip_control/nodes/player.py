@@ -3,12 +3,11 @@
 ``wip-play BAG [--rate R] [--loop] [--topics T ...] [--start-offset S] [--clock]``
 
 Every message is published as the raw CDR bytes stored in the bag (``Publisher.publish(bytes)``)
-in log-time order; message ``k`` is sent at wall time ``t0 + (log_time_k - t_start) / rate``,
-where ``t_start`` is the bag start plus ``--start-offset``. With ``--clock`` the player
-publishes ``/clock`` (``rosgraph_msgs/Clock``) with each message's log time just before the
-message (and does not replay a recorded ``/clock``), so nodes with ``use_sim_time`` follow the
-bag's time. Publisher QoS per topic follows rosbag2's rule from the recorded offered QoS (see
-:func:`wip_control.ros.bag_qos.adapt_offer_to_recorded`), with history depth ``--qos-depth``.
+in log-time order at the recorded timing; with ``--clock`` the player publishes ``/clock``
+before each new log time instead of a recorded one (the timing, topic filter, ``/clock``
+stamps, progress and command line are pure: :mod:`wip_control.bag.playback`, unit-tested with
+fed times). Publisher QoS per topic follows rosbag2's rule from the recorded offered QoS
+(:func:`wip_control.ros.bag_qos.adapt_offer_to_recorded`), history depth ``--qos-depth``.
 
 Start-up: DDS discovery is not symmetric in time. ``--wait-for-subscribers N`` waits until
 every publisher has matched ``N`` subscriptions, but a subscription may match the publisher
@@ -24,7 +23,6 @@ cleanly (exit status 0); a bag that cannot be read or played exits with status 1
 
 from __future__ import annotations
 
-import argparse
 from collections.abc import Sequence
 import sys
 import time
@@ -38,43 +36,27 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock
 
+from wip_control.bag import playback
 from wip_control.bag.metadata import BagError
+from wip_control.bag.playback import CLOCK_TOPIC
 from wip_control.bag.reader import BagReader
 from wip_control.bag.ready import read_ready_file, recording_with_publishers
 from wip_control.ros.bag_qos import adapt_offer_to_recorded, import_message_type
 
-CLOCK_TOPIC = '/clock'
-SLEEP_SLICE = 0.05  # s: longest sleep between shutdown checks
-
 
 class PlayerNode(Node):
-    """Publishes the messages of an open :class:`BagReader`.
-
-    Parameters
-    ----------
-    reader
-        The bag.
-    topics
-        Topics to play (default all).
-    qos_depth
-        History depth of the publishers.
-    clock
-        Publish ``/clock`` from the log times.
+    """Publishes the messages of an open :class:`BagReader`: ``topics`` (default all), with
+    publishers of history depth ``qos_depth``, and ``/clock`` from the log times if ``clock``.
     """
 
     def __init__(self, reader: BagReader, *, topics: Sequence[str] | None = None,
                  qos_depth: int = 100, clock: bool = False) -> None:
         super().__init__('player')
-        if qos_depth < 1:
-            raise BagError(f'--qos-depth must be >= 1, got {qos_depth}')
+        playback.check_qos_depth(qos_depth)
         self.reader = reader
-        wanted = list(topics) if topics else sorted(reader.topics)
-        missing = [t for t in wanted if t not in reader.topics]
-        if missing:
-            raise BagError(f'{reader.path}: no topic {missing}; topics are '
-                           f'{sorted(reader.topics)}')
-        if clock and CLOCK_TOPIC in wanted:
-            wanted.remove(CLOCK_TOPIC)
+        wanted, dropped = playback.select_topics(reader.topics, topics, clock=clock,
+                                                 where=str(reader.path))
+        if dropped:
             self.get_logger().info('--clock: the recorded /clock is not replayed')
         self.publishers_by_topic: dict[str, Publisher] = {}
         for name in wanted:
@@ -94,112 +76,90 @@ class PlayerNode(Node):
         self.topics = wanted
         self.published = 0
 
-    def wait_for_subscribers(self, count: int, timeout: float) -> None:
-        """Block until every publisher has ``count`` matched subscriptions (or raise)."""
-        deadline = time.monotonic() + timeout
-        publishers = list(self.publishers_by_topic.items())
-        if self.clock_publisher is not None:
-            publishers.append((CLOCK_TOPIC, self.clock_publisher))
-        while self.context.ok():
-            short = [name for name, pub in publishers if pub.get_subscription_count() < count]
-            if not short:
-                return
-            if time.monotonic() >= deadline:
-                raise BagError(f'timed out after {timeout} s waiting for {count} subscriber(s) '
-                               f'on {short}')
-            time.sleep(0.02)
-
-    def wait_for_recorder(self, ready_file: str, timeout: float) -> None:
-        """Block until the player and a recorder have matched each other on every topic.
-
-        Both directions are needed: a sample sent before the publisher matched the recorder's
-        subscription is never sent to it (volatile), one sent before the subscription matched
-        the publisher is dropped and repaired only at the next heartbeat. The publisher side is
-        ``get_subscription_count()``; the subscriber side is the recorder's ready file.
-        """
+    def _all_publishers(self) -> dict[str, Publisher]:
         pubs = dict(self.publishers_by_topic)
         if self.clock_publisher is not None:
             pubs[CLOCK_TOPIC] = self.clock_publisher
-        deadline = time.monotonic() + timeout
-        while self.context.ok():
-            document = read_ready_file(ready_file)
-            recorded = document.get('topics', {}) if document is not None else {}
-            # /clock only counts if the recorder records it (it may just follow it).
-            wanted = [t for t in pubs if t != CLOCK_TOPIC or t in recorded]
-            if (recording_with_publishers(ready_file, wanted) is not None
-                    and all(pubs[t].get_subscription_count() >= 1 for t in wanted)):
-                return
-            if time.monotonic() >= deadline:
-                raise BagError(f'timed out after {timeout} s waiting for the recorder '
-                               f'({ready_file}) to match {sorted(pubs)}')
-            time.sleep(0.02)
+        return pubs
+
+    def wait_for_subscribers(self, count: int, timeout: float) -> None:
+        """Block until every publisher has ``count`` matched subscriptions (or raise)."""
+        pubs = self._all_publishers()
+
+        def short() -> list[str]:
+            return [name for name, pub in pubs.items() if pub.get_subscription_count() < count]
+        playback.wait_until(lambda: not short(), timeout,
+                            lambda: f'{count} subscriber(s) on {short()}', self.context.ok)
+
+    def wait_for_recorder(self, ready_file: str, timeout: float) -> None:
+        """Block until the player and a recorder have matched each other on every topic: a
+        sample sent before the publisher matched is never sent (volatile), one sent before the
+        subscription matched waits for the next heartbeat. Publisher side:
+        ``get_subscription_count()``; subscriber side: the recorder's ready file."""
+        pubs = self._all_publishers()
+
+        def matched() -> bool:
+            wanted = playback.recorder_topics(read_ready_file(ready_file), pubs)
+            return (recording_with_publishers(ready_file, wanted) is not None
+                    and all(pubs[t].get_subscription_count() >= 1 for t in wanted))
+        playback.wait_until(matched, timeout,
+                            lambda: f'the recorder ({ready_file}) to match {sorted(pubs)}',
+                            self.context.ok)
 
     def play(self, *, rate: float = 1.0, start_offset: float = 0.0, loop: bool = False,
              progress_period: float = 1.0) -> int:
         """Publish the bag; returns the number of messages published (all repetitions).
 
-        Parameters
-        ----------
-        rate
-            Speed factor (> 0).
-        start_offset
-            Seconds of bag time to skip.
-        loop
-            Repeat until shutdown.
-        progress_period
-            Seconds between progress lines (<= 0: none).
+        ``rate`` is the speed factor (> 0), ``start_offset`` the seconds of bag time to skip,
+        ``loop`` repeats until shutdown, ``progress_period`` the seconds between progress
+        lines (<= 0: none).
         """
-        if not rate > 0.0:
-            raise BagError(f'--rate must be > 0, got {rate}')
-        if start_offset < 0.0:
-            raise BagError(f'--start-offset must be >= 0 s, got {start_offset}')
-        start_ns = self.reader.start_time_ns + round(start_offset * 1e9)
-        end_ns = self.reader.end_time_ns
-        span = max(0.0, (end_ns - start_ns) * 1e-9)
-        progress = _Progress(span, rate, progress_period)
+        schedule = playback.Schedule.of_bag(self.reader.start_time_ns, self.reader.end_time_ns,
+                                            rate, start_offset)
+        progress = playback.Progress(schedule.span_s, rate, progress_period, time.monotonic())
         while self.context.ok():
             before = self.published
-            self._play_once(start_ns, rate, progress)
+            self._play_once(schedule, progress)
             if not loop:
                 break
-            if self.published == before and self.context.ok():
-                raise BagError(f'--loop: no message of {self.topics} at or after the start '
-                               f'offset {start_offset} s')
+            if self.context.ok():
+                playback.check_loop_pass(self.published - before, self.topics, start_offset)
         progress.finish(self.published)
         return self.published
 
-    def _play_once(self, start_ns: int, rate: float, progress: _Progress) -> None:
+    def _play_once(self, schedule: playback.Schedule, progress: playback.Progress) -> None:
         publishers = self.publishers_by_topic
         clock_pub = self.clock_publisher
+        clock = playback.ClockStamps()
         context = self.context
-        last_clock = -1
         t0 = time.monotonic()
-        for message in self.reader.messages(self.topics, start_ns=start_ns):
-            target = t0 + (message.log_time_ns - start_ns) * 1e-9 / rate
+        for message in self.reader.messages(self.topics, start_ns=schedule.start_ns):
+            target = t0 + schedule.due(message.log_time_ns)
+            elapsed_ns = schedule.elapsed_ns(message.log_time_ns)
             while True:  # sleep until the message's time, checking for shutdown
                 now = time.monotonic()
-                if now >= target:
+                wait = playback.sleep_for(target, now)
+                if not wait:
                     break
                 if not context.ok():
                     return
-                time.sleep(min(target - now, SLEEP_SLICE))
-                progress.maybe_print(now, message.log_time_ns - start_ns, self.published)
+                time.sleep(wait)
+                progress.maybe_print(now, elapsed_ns, self.published)
             if not context.ok():
                 return
             try:
-                if clock_pub is not None and message.log_time_ns != last_clock:
-                    last_clock = message.log_time_ns
-                    stamp = Clock()
-                    stamp.clock.sec, stamp.clock.nanosec = divmod(last_clock, 1_000_000_000)
-                    clock_pub.publish(stamp)
+                stamp = clock.stamp(message.log_time_ns) if clock_pub is not None else None
+                if stamp is not None:
+                    msg = Clock()
+                    msg.clock.sec, msg.clock.nanosec = stamp
+                    clock_pub.publish(msg)
                 publishers[message.topic].publish(message.data)
             except Exception:  # a signal may shut the context down between check and publish
                 if context.ok():
                     raise
                 return
             self.published += 1
-            progress.maybe_print(time.monotonic(), message.log_time_ns - start_ns,
-                                 self.published)
+            progress.maybe_print(time.monotonic(), elapsed_ns, self.published)
 
     def wait_for_acks(self, timeout: float) -> bool:
         """Wait until reliable subscribers acknowledged everything (before exiting)."""
@@ -211,65 +171,11 @@ class PlayerNode(Node):
         return ok
 
 
-class _Progress:
-    """Progress lines on stderr ('\\r'-updated on a terminal)."""
-
-    def __init__(self, span_s: float, rate: float, period: float) -> None:
-        self.span = span_s
-        self.rate = rate
-        self.period = period
-        self.next = time.monotonic() + period if period > 0 else float('inf')
-        self.tty = sys.stderr.isatty()
-
-    def maybe_print(self, now: float, elapsed_ns: int, published: int) -> None:
-        if now < self.next:
-            return
-        self.next = now + self.period
-        elapsed = elapsed_ns * 1e-9
-        share = 100.0 * elapsed / self.span if self.span > 0 else 100.0
-        line = (f'[player] {elapsed:9.3f} / {self.span:.3f} s bag time ({share:5.1f} %), '
-                f'{published} msgs, rate {self.rate:g}')
-        sys.stderr.write(('\r' + line) if self.tty else line + '\n')
-        sys.stderr.flush()
-
-    def finish(self, published: int) -> None:
-        if self.tty:
-            sys.stderr.write('\n')
-        sys.stderr.write(f'[player] done: {published} messages published\n')
-        sys.stderr.flush()
-
-
-def build_parser() -> argparse.ArgumentParser:
-    """Argument parser of ``wip-play`` (ROS arguments are removed before parsing)."""
-    parser = argparse.ArgumentParser(prog='wip-play', description=__doc__.splitlines()[0])
-    parser.add_argument('bag', help='bag directory (or .mcap file)')
-    parser.add_argument('--rate', type=float, default=1.0, help='playback speed factor (>0)')
-    parser.add_argument('--loop', action='store_true', help='repeat until interrupted')
-    parser.add_argument('--topics', nargs='+', metavar='TOPIC', help='only these topics')
-    parser.add_argument('--start-offset', type=float, default=0.0, metavar='S',
-                        help='skip the first S seconds of the bag')
-    parser.add_argument('--clock', action='store_true',
-                        help="publish /clock from the messages' log times")
-    parser.add_argument('--qos-depth', type=int, default=100,
-                        help='publisher history depth (rosbag2 uses 10)')
-    parser.add_argument('--wait-for-subscribers', type=int, default=0, metavar='N',
-                        help='before playing, wait until every topic has N matched '
-                             'subscriptions (publisher side)')
-    parser.add_argument('--wait-for-recorder', metavar='READY_FILE',
-                        help='before playing, wait until the player and the wip_control '
-                             'recorder with this ready file matched each other on every played '
-                             'topic (see wip_control.bag.ready)')
-    parser.add_argument('--wait-timeout', type=float, default=10.0, metavar='S',
-                        help='timeout of --wait-for-subscribers and of the final ack wait')
-    parser.add_argument('--progress-period', type=float, default=1.0, metavar='S',
-                        help='seconds between progress lines (0: none)')
-    return parser
-
-
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of ``wip-play`` and ``player``."""
     argv = list(sys.argv if args is None else args)
-    options = build_parser().parse_args(remove_ros_args(argv)[1:])
+    options = playback.build_parser(__doc__.splitlines()[0]).parse_args(
+        remove_ros_args(argv)[1:])
     rclpy.init(args=argv)
     node = None
     reader = None
