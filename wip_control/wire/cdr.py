@@ -37,6 +37,7 @@ HEADER_SIZE = 4  # encapsulation header, bytes
 _MIN_DIM_SIZE = 12  # bytes of one dimension with an empty label: length, size, stride
 _LE = (struct.Struct('<I'), struct.Struct('<d'))
 _BE = (struct.Struct('>I'), struct.Struct('>d'))
+_LE2, _BE2 = struct.Struct('<II'), struct.Struct('>II')  # size + stride, data_offset + count
 
 
 class CdrError(ValueError):
@@ -125,44 +126,44 @@ def parse_header(buffer: bytes | bytearray | memoryview) -> ArrayHeader:
         raise CdrError('Float64MultiArray: unsupported CDR encapsulation '
                        f'{bytes(buffer[:2]).hex()} (plain CDR 0000 or 0001 expected)')
     little = buffer[1] == 1
-    u32 = (_LE if little else _BE)[0]
-    body = memoryview(buffer)[HEADER_SIZE:]
-    end = len(body)
-
-    def uint(pos: int, what: str) -> int:
-        if pos + 4 > end:
-            raise CdrError(f'Float64MultiArray: truncated at {what} ({size} bytes)')
-        return u32.unpack_from(body, pos)[0]
-
-    (n_dims,) = u32.unpack_from(body, 0)
+    u32 = (_LE if little else _BE)[0].unpack_from
+    # Positions are relative to the body (after the encapsulation header); ``end`` is its size.
+    end = size - HEADER_SIZE
+    (n_dims,) = u32(buffer, HEADER_SIZE)
     pos = 4
     if n_dims * _MIN_DIM_SIZE > end - pos:
         raise CdrError(f'Float64MultiArray: {n_dims} dimensions do not fit in {size} bytes')
     dims = []
     for i in range(n_dims):
-        pos = _align(pos, 4)
-        length = uint(pos, f'the label length of dim {i}')
+        pos = (pos + 3) & -4
+        if pos + 4 > end:
+            raise CdrError(f'Float64MultiArray: truncated at the label of dim {i} '
+                           f'({size} bytes)')
+        (length,) = u32(buffer, HEADER_SIZE + pos)
         pos += 4
         if pos + length > end:
             raise CdrError(f'Float64MultiArray: truncated label of dim {i} ({length} bytes '
                            f'announced, {end - pos} left)')
-        raw = bytes(body[pos:pos + length])
-        pos += length
+        start = HEADER_SIZE + pos
         try:
-            label = raw[:-1].decode('utf-8') if length else ''
+            label = str(buffer[start:start + length - 1], 'utf-8') if length else ''
         except UnicodeDecodeError as exc:
             raise CdrError(f'Float64MultiArray: label of dim {i} is not UTF-8 ({exc})') from None
-        pos = _align(pos, 4)
-        dim_size = uint(pos, f'the size of dim {i}')
-        stride = uint(pos + 4, f'the stride of dim {i}')
+        pos = (pos + length + 3) & -4
+        if pos + 8 > end:
+            raise CdrError(f'Float64MultiArray: truncated at the size and stride of dim {i} '
+                           f'({size} bytes)')
+        dim_size, stride = (_LE2 if little else _BE2).unpack_from(buffer, HEADER_SIZE + pos)
         pos += 8
         dims.append(Dimension(label, dim_size, stride))
-    pos = _align(pos, 4)
-    data_offset = uint(pos, 'layout.data_offset')
-    count = uint(pos + 4, 'the length of data')
+    pos = (pos + 3) & -4
+    if pos + 8 > end:
+        raise CdrError(f'Float64MultiArray: truncated at layout.data_offset and the length of '
+                       f'data ({size} bytes)')
+    data_offset, count = (_LE2 if little else _BE2).unpack_from(buffer, HEADER_SIZE + pos)
     pos += 8
     if count:
-        pos = _align(pos, 8)
+        pos = (pos + 7) & -8
     if pos + 8 * count > end:
         raise CdrError(f'Float64MultiArray: {count} elements do not fit in {size} bytes')
     return ArrayHeader(tuple(dims), data_offset, count, pos + HEADER_SIZE, little)
