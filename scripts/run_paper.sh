@@ -9,6 +9,8 @@ here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 "$here/scripts/setup_venv.sh" runtime
 cd "$here"
 out="runs/paper_$(date -u +%Y%m%dT%H%M%SZ)"
+n=1; base="$out"
+while ! mkdir -p "$(dirname "$out")" || ! mkdir "$out" 2>/dev/null; do n=$((n + 1)); out="${base}_$n"; done
 bringup() {
   local name="$1"; shift
   "$here/.venv/bin/wip-bringup" --isolated --run-dir "$out/$name" "$@"

@@ -109,3 +109,20 @@ def test_resolved_params_file_round_trips(tmp_path):
 
 def test_flatten_mapping_gives_ros_dotted_names():
     assert flatten_mapping({'a': {'b': 1, 'c': {'d': [1.0]}}}) == {'a.b': 1, 'a.c.d': [1.0]}
+
+
+def test_a_key_given_twice_is_an_error_naming_file_key_and_lines(tmp_path):
+    path = tmp_path / 'dup.yaml'
+    path.write_text('/**/plant:\n  ros__parameters:\n    vehicle:\n      M: 15.0\n'
+                    '      M: 150.0\n')
+    with pytest.raises(ConfigError, match=r"dup.yaml: line 5: key 'M' given twice .*line 4"):
+        load_config(path)
+
+
+@pytest.mark.parametrize('content', [bytes(range(256)) * 4, b'\x00\x01\x02plant: 1\n',
+                                     b'plant: [unclosed\n'])
+def test_undecodable_or_invalid_files_are_config_errors_naming_the_file(tmp_path, content):
+    path = tmp_path / 'garbage.yaml'
+    path.write_bytes(content)
+    with pytest.raises(ConfigError, match='garbage.yaml'):
+        load_config(path)

@@ -363,15 +363,53 @@ def _node_key(key: str) -> str | None:
     return name if name in NODE_CONFIGS or name == SCENARIOS_KEY else None
 
 
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that refuses a key given twice in one map (YAML says keys are
+    unique; PyYAML would silently keep the last, so ``M: 15.0`` then ``M: 150.0`` ran with 150)."""
+
+
+def _unique_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: bool = False) -> Any:
+    seen: dict[Any, int] = {}
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=True)
+        line = key_node.start_mark.line + 1
+        if key in seen:
+            raise ConfigError(f'line {line}: key {key!r} given twice in the same map (first on '
+                              f'line {seen[key]})')
+        seen[key] = line
+    return loader.construct_mapping(node, deep=deep)
+
+
+_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _unique_mapping)
+
+
+def load_yaml(path: str | Path) -> Any:
+    """The YAML document of ``path``; :class:`ConfigError` naming the file for a missing,
+    unreadable, non-UTF-8 or invalid file, or a key given twice (with its line)."""
+    path = Path(path)
+    try:
+        text = path.read_bytes().decode('utf-8')
+    except FileNotFoundError:
+        raise ConfigError(f'config file not found: {path}') from None
+    except OSError as exc:
+        raise ConfigError(f'{path}: cannot read: {exc.strerror or exc}') from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f'{path}: not a text (UTF-8) file: undecodable byte at offset '
+                          f'{exc.start}') from None
+    if '\x00' in text:
+        raise ConfigError(f'{path}: not a YAML file (contains NUL bytes)')
+    try:
+        return yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
+    except ConfigError as exc:
+        raise ConfigError(f'{path}: {exc}') from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f'{path}: not valid YAML: {exc}') from None
+
+
 def read_sections(path: str | Path) -> tuple[dict[str, dict[str, Any]], dict[str, Any]]:
     """Node sections (dotted parameters per node) and raw scenario overlays of a file."""
     path = Path(path)
-    try:
-        raw = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f'config file not found: {path}') from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f'{path}: not valid YAML: {exc}') from exc
+    raw = load_yaml(path)
     if not isinstance(raw, dict):
         raise ConfigError(f'{path}: expected a map of node sections at the top level')
     nodes: dict[str, dict[str, Any]] = {}

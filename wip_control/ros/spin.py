@@ -9,7 +9,7 @@ both executors (``WIP_EXECUTOR=events|single``, default ``events``).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 import os
 import sys
 import time
@@ -17,9 +17,13 @@ from typing import Any
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
+from wip_control.core.config import ConfigError, load_yaml
 from wip_control.ros.errors import StartupError
 from wip_control.ros.node import StackNode
+
+RCLError = _rclpy.RCLError
 
 
 def make_executor() -> Any:
@@ -75,6 +79,22 @@ def run_nodes(nodes: Iterable[StackNode], executor: Any = None,
             ex.remove_node(node)
 
 
+def params_files(argv: Sequence[str]) -> list[str]:
+    """The ``--params-file`` arguments among the ROS arguments of ``argv`` (in order)."""
+    files, in_ros, i = [], False, 0
+    while i < len(argv):
+        arg = argv[i]
+        if arg == '--ros-args':
+            in_ros = True
+        elif arg == '--':
+            in_ros = False
+        elif in_ros and arg == '--params-file' and i + 1 < len(argv):
+            files.append(argv[i + 1])
+            i += 1
+        i += 1
+    return files
+
+
 def node_main(factory: Callable[[], StackNode], args: list[str] | None = None) -> int:
     """The Jazzy main pattern for one node: init, build, spin, clean shutdown.
 
@@ -82,15 +102,26 @@ def node_main(factory: Callable[[], StackNode], args: list[str] | None = None) -
     start (the message, naming the parameter, goes to stderr), the node's ``exit_code``
     otherwise.
     """
-    rclpy.init(args=sys.argv if args is None else args)
+    argv = sys.argv if args is None else args
+    name = getattr(factory, '__name__', 'node')
+    try:
+        for path in params_files(argv):  # rcl's parser keeps the last of a duplicate key
+            load_yaml(path)
+        rclpy.init(args=argv)
+    except ConfigError as exc:
+        print(f'[{name}] cannot start: {exc}', file=sys.stderr, flush=True)
+        return 2
+    except RCLError as exc:  # e.g. a params file rcl cannot parse
+        print(f'[{name}] cannot start: ROS could not initialise: {exc}', file=sys.stderr,
+              flush=True)
+        return 2
     node: StackNode | None = None
     try:
         node = factory()
         run_nodes([node])
         return node.exit_code
     except StartupError as exc:
-        print(f'[{getattr(factory, "__name__", "node")}] cannot start: {exc}', file=sys.stderr,
-              flush=True)
+        print(f'[{name}] cannot start: {exc}', file=sys.stderr, flush=True)
         return 2
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0 if node is None else node.exit_code

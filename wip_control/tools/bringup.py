@@ -27,6 +27,7 @@ import importlib.util
 import json
 import os
 from pathlib import Path
+import signal
 import sys
 import time
 from typing import Any
@@ -251,6 +252,36 @@ def default_run_dir(scenario: str | None, controller: str) -> Path:
     return Path('runs') / f'{stamp}_{scenario or "default"}_{controller}'
 
 
+#: Files that mark a directory as holding a run (bringup never writes over one).
+RUN_MARKERS = ('params.yaml', 'summary.json', 'logs')
+
+
+def claim_run_dir(path: Path, explicit: bool) -> Path:
+    """Create the run directory and return it; a run is never written over.
+
+    A default name (``explicit=False``) that is taken (two runs started in the same second)
+    gets a suffix ``_2``, ``_3``, ... (``mkdir`` without ``exist_ok`` is atomic, so two
+    concurrent bringups never share one). An explicit ``--run-dir`` that already holds a run
+    is an error (:class:`BringupError`); an empty existing directory is used.
+    """
+    if explicit:
+        path.mkdir(parents=True, exist_ok=True)
+        taken = [m for m in RUN_MARKERS if (path / m).exists()]
+        if taken:
+            raise BringupError(f'{path} already holds a run ({", ".join(taken)}): runs are '
+                               'never overwritten, choose another --run-dir')
+        return path
+    path.parent.mkdir(parents=True, exist_ok=True)
+    for n in range(1, 10_000):
+        candidate = path if n == 1 else path.with_name(f'{path.name}_{n}')
+        try:
+            candidate.mkdir()
+        except FileExistsError:
+            continue
+        return candidate
+    raise BringupError(f'no free run directory next to {path}')
+
+
 def resolve_config(args: argparse.Namespace) -> tuple[Path, StackConfig]:
     path = Path(args.config) if args.config else packaged_config('paper.yaml')
     overrides = list(args.overrides)
@@ -440,6 +471,13 @@ class _Run:
             collector.spin(0.05)
         collector.spin(0.1)
 
+    def hurry(self, signum: int, frame: Any) -> None:
+        """SIGINT while stopping (a second Ctrl-C): SIGKILL what still runs, no traceback."""
+        alive = [m for m in self.group.processes.values() if m.proc.poll() is None]
+        self.out(f'second interrupt: killing {", ".join(m.name for m in alive) or "nothing"}')
+        for managed in alive:
+            managed.proc.kill()
+
     def stop_all(self) -> dict[str, str]:
         stopped: dict[str, str] = {}
         try:
@@ -455,8 +493,8 @@ class _Run:
 def run(args: argparse.Namespace, out: Callable[[str], None] = print) -> RunReport:
     """One bringup run (see the module docstring); never raises for a failed run."""
     cfg_path, cfg = resolve_config(args)  # ConfigError: the caller reports it
-    run_dir = args.run_dir or default_run_dir(args.scenario, args.controller)
-    run_dir.mkdir(parents=True, exist_ok=True)
+    run_dir = claim_run_dir(args.run_dir or default_run_dir(args.scenario, args.controller),
+                            explicit=args.run_dir is not None)
     extra = graph.plant_extra(False)
     if args.clock_every != 1:
         extra['plant']['clock_every_steps'] = args.clock_every
@@ -494,7 +532,11 @@ def run(args: argparse.Namespace, out: Callable[[str], None] = print) -> RunRepo
     except KeyboardInterrupt:
         report.message = 'interrupted'
     finally:
-        report.stopped = the_run.stop_all()
+        previous = signal.signal(signal.SIGINT, the_run.hurry)  # a second Ctrl-C
+        try:
+            report.stopped = the_run.stop_all()
+        finally:
+            signal.signal(signal.SIGINT, previous)
         report.cpu = the_run.cpu
         collector = the_run.collector
         if collector is not None:
@@ -575,9 +617,12 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     try:
         report = run(args)
-    except ConfigError as exc:
+    except (ConfigError, BringupError) as exc:  # nothing started: the input is wrong
         print(f'wip-bringup: {exc}', file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # before anything was started
+        print('wip-bringup: interrupted', file=sys.stderr)
+        return 130
     name = f'{args.controller} (graph)'
     print(format_summary(report, name), flush=True)
     return 0 if report.ok else 1
