@@ -65,7 +65,7 @@ def test_a_second_ctrl_c_while_stopping_kills_the_rest_cleanly(processes, tmp_pa
     code = wait_exit(managed.proc, 60, 'bringup to end after the second interrupt')
     out = managed.output() + managed.errors()
     assert 'Traceback' not in out, out
-    assert 'second interrupt: killing reference_model' in out, out
+    assert re.search(r'second interrupt: killing [\w, ]*reference_model', out), out
     assert code == 1, out
     summary = load_json(run_dir / 'summary.json')
     assert summary['message'] == 'interrupted'

@@ -62,7 +62,7 @@ def meas(**kw) -> Measurement:
     return Measurement(**values)
 
 
-@pytest.mark.parametrize('kw', [dict(tilt=1.46), dict(tilt=-1.5), dict(tilt_rate=25.0),
+@pytest.mark.parametrize('kw', [dict(tilt=1.561), dict(tilt=-1.57), dict(tilt_rate=25.0),
                                 dict(wheel_vel_l=-300.0), dict(wheel_pos_r=1e308),
                                 dict(effort_l=2e4), dict(tilt=math.nan)])
 def test_states_beyond_the_bounds_are_rejected_with_a_reason(kw):

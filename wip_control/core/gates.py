@@ -86,8 +86,10 @@ class PlausibilityParams:
     Parameters
     ----------
     tilt_max : float
-        Largest believable ``|tilt|``, rad (< pi/2, where the model is singular; above every
-        fall limit, so a real fall is still seen and handled by the tilt fault).
+        Largest believable ``|tilt|``, rad (< pi/2, where the model is singular). Keep it above
+        the plant's ``sim.fall_tilt`` and the controllers' ``safety.tilt_limit``: a real fall
+        must still be seen (and answered with the tilt fault); a rejected state of the real
+        plant stalls a lockstep run (the plant waits and counts misses).
     tilt_rate_max : float
         Largest believable ``|tilt_rate|``, rad/s.
     wheel_rate_max : float
@@ -101,7 +103,7 @@ class PlausibilityParams:
         (:class:`StampGate`).
     """
 
-    tilt_max: float = param(1.45, unit='rad', lo=0.0, hi=HALF_PI, lo_open=True, hi_open=True)
+    tilt_max: float = param(1.56, unit='rad', lo=0.0, hi=HALF_PI, lo_open=True, hi_open=True)
     tilt_rate_max: float = param(20.0, unit='rad/s', lo=0.0, lo_open=True)
     wheel_rate_max: float = param(200.0, unit='rad/s', lo=0.0, lo_open=True)
     wheel_angle_max: float = param(1e6, unit='rad', lo=0.0, lo_open=True)
