@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Sequence
 import os
+import signal
 import sys
 import time
 from typing import Any
@@ -126,6 +127,14 @@ def node_main(factory: Callable[[], StackNode], args: list[str] | None = None) -
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0 if node is None else node.exit_code
     finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        # A terminal's Ctrl-C reaches the whole process group and ros2 launch forwards its own
+        # SIGINT as well: a second interrupt during the clean-up must not turn a clean stop
+        # into a KeyboardInterrupt traceback (SIGTERM and SIGKILL still end a hung clean-up).
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        try:
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
+        finally:
+            if previous is not None:  # None: the handler was not installed from Python
+                signal.signal(signal.SIGINT, previous)
