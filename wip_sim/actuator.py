@@ -8,9 +8,12 @@ of an industrial servo drive that protect the vehicle from its commander:
   both are counted;
 * **command watchdog**: when no fresh command arrived for ``command_timeout`` s of plant time
   (the torque's stamp is the state it was computed from, so its age is plant time minus that
-  stamp), the drive applies ``timeout_action``: ``'zero'`` (safe torque off, the default of
-  drives: the wheels go free) or ``'hold'`` (keep the last torque). The watchdog acts in
-  realtime pacing only: in lockstep the plant never steps without the torque of the step.
+  stamp), the drive applies ``timeout_action``: ``'balance'`` (the default: the drives' own
+  balance loop, :class:`wip_sim.balance.BalanceLoop`, brings the vehicle to rest upright, as
+  the motor board of a self-balancing vehicle does), ``'zero'`` (safe torque off: the wheels
+  go free and an inverted pendulum falls) or ``'hold'`` (keep the last torque). The watchdog
+  acts in realtime pacing only: in lockstep the plant never steps without the torque of the
+  step.
 
 Pure (no ROS): the simulator applies :meth:`MotorDrive.limit` to every command, the plant node
 feeds the watchdog with plant time, both in integer nanoseconds.
@@ -18,13 +21,16 @@ feeds the watchdog with plant time, both in integer nanoseconds.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 import math
 from typing import NamedTuple
 
+from wip_sim.balance import BalanceLoop
 from wip_sim.fields import check_fields, param
+from wip_sim.model import VehicleParams
 
-TIMEOUT_ACTIONS = ('zero', 'hold')
+TIMEOUT_ACTIONS = ('balance', 'zero', 'hold')
 
 
 @dataclass(frozen=True)
@@ -40,12 +46,13 @@ class DriveParams:
     command_timeout : float
         Plant time without a fresh torque after which the watchdog acts, s (realtime pacing).
     timeout_action : str
-        ``'zero'`` (safe torque off) or ``'hold'`` (keep the last torque).
+        ``'balance'`` (the drives' balance loop), ``'zero'`` (safe torque off) or ``'hold'``
+        (keep the last torque).
     """
 
     torque_limit: float = param(100.0, unit='N*m', lo=0.0, lo_open=True)
     command_timeout: float = param(0.25, unit='s', lo=0.0, lo_open=True)
-    timeout_action: str = param('zero', unit='', choices=TIMEOUT_ACTIONS)
+    timeout_action: str = param('balance', unit='', choices=TIMEOUT_ACTIONS)
 
     def __post_init__(self) -> None:
         check_fields(self, 'drive')
@@ -68,8 +75,10 @@ class DriveOutput(NamedTuple):
 class MotorDrive:
     """Both wheel drives: torque limit, non-finite guard and the command watchdog."""
 
-    def __init__(self, params: DriveParams) -> None:
+    def __init__(self, params: DriveParams, vehicle: VehicleParams | None = None) -> None:
         self.params = params
+        self.balance = BalanceLoop(vehicle or VehicleParams()) \
+            if params.timeout_action == 'balance' else None
         self.last = (0.0, 0.0)
         self.limited_count = 0
         self.refused_count = 0
@@ -90,18 +99,23 @@ class MotorDrive:
         self.last = (out_l, out_r)
         return DriveOutput(out_l, out_r, limited, False, False)
 
-    def watchdog(self, tau_l: float, tau_r: float, age_ns: int | None) -> DriveOutput:
+    def watchdog(self, tau_l: float, tau_r: float, age_ns: int | None,
+                 state: Sequence[float] | None = None) -> DriveOutput:
         """:meth:`limit`, or the timeout action when the command is ``age_ns`` ns old.
 
         ``age_ns`` is plant time minus the command's stamp (None: no command yet, which the
-        drive treats as a zero command that is never stale).
+        drive treats as a zero command that is never stale); ``state`` is the plant state the
+        balance loop acts on.
         """
         self.timed_out = age_ns is not None and age_ns > self.params.command_timeout_ns
         if age_ns is None:
             return self.limit(0.0, 0.0)
         if self.timed_out:
             self.timeout_count += 1
-            if self.params.timeout_action == 'zero':
+            if self.balance is not None and state is not None:
+                out = self.limit(*self.balance.torques(state))
+                return out._replace(timed_out=True)
+            if self.params.timeout_action != 'hold':
                 self.last = (0.0, 0.0)
             return DriveOutput(self.last[0], self.last[1], False, False, True)
         return self.limit(tau_l, tau_r)

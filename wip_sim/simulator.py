@@ -103,7 +103,7 @@ class Simulator:
         self.disturbance = disturbance
         self.sim = sim
         self.geometry = Geometry(R=vehicle.R, d=vehicle.d)
-        self.drive = MotorDrive(drive or DriveParams())
+        self.drive = MotorDrive(drive or DriveParams(), vehicle)
         self.state = initial.vector()
         if len(self.state) != STATE_SIZE:
             raise ValueError(f'initial state has {len(self.state)} elements, expected '
@@ -151,7 +151,7 @@ class Simulator:
         be integrated (or a state that is not finite) ends the run as a fall with its reason
         in :attr:`fall_reason`; a fallen simulator no longer moves.
         """
-        out = self.drive.watchdog(tau_l, tau_r, command_age_ns)
+        out = self.drive.watchdog(tau_l, tau_r, command_age_ns, self.state)
         tau1, tau2 = generalized_from_wheel_torques(out.tau_l, out.tau_r, self.geometry)
         t0 = self.t
         dt = ns_to_s(self.t_ns + self.sim.period_ns) - t0

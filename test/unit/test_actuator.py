@@ -7,7 +7,7 @@ import pytest
 
 from wip_sim.actuator import DriveParams, MotorDrive
 from wip_sim.disturbances import DisturbanceParams
-from wip_sim.model import OMEGA, TILT, VehicleParams
+from wip_sim.model import OMEGA, TILT, V, VehicleParams
 from wip_sim.simulator import InitialState, SimParams, Simulator
 
 MS = 1_000_000  # ns
@@ -32,7 +32,7 @@ def test_a_non_finite_command_is_refused_and_the_last_output_kept(bad):
 
 
 def test_the_watchdog_zeroes_a_stale_command_after_the_timeout():
-    drive = MotorDrive(DriveParams(command_timeout=0.05))
+    drive = MotorDrive(DriveParams(command_timeout=0.05, timeout_action='zero'))
     assert drive.watchdog(5.0, 5.0, 50 * MS).tau_l == 5.0  # exactly at the timeout: fresh
     out = drive.watchdog(5.0, 5.0, 51 * MS)
     assert out.timed_out and (out.tau_l, out.tau_r) == (0.0, 0.0)
@@ -94,3 +94,36 @@ def test_a_model_that_cannot_be_integrated_ends_the_run_as_a_fall():
     frozen = list(sim.state)
     sim.step(1.0, 1.0)  # a fallen simulator no longer moves, and still does not raise
     assert sim.state == frozen and sim.step_index == 2
+
+
+def test_with_its_controller_gone_the_balance_loop_keeps_the_vehicle_up():
+    """A dead controller (its last torque stamped at t = 0, never renewed): after the
+    watchdog's timeout the drives' balance loop holds the vehicle upright and stops it, with
+    the Section VI disturbances acting; 'zero' (safe torque off) lets it fall."""
+    def run(action: str) -> Simulator:
+        sim = Simulator(VehicleParams(), DisturbanceParams(),
+                        InitialState(tilt=0.03, v=0.3, omega=0.2), SimParams(duration=20.0),
+                        DriveParams(timeout_action=action))
+        sim.tail = []
+        for k in range(20_000):  # 20 s at 1 ms
+            sim.step(5.0, 5.0, command_age_ns=k * MS)  # a last torque that grows stale
+            if k >= 15_000:
+                sim.tail.append((sim.state[TILT], sim.state[V]))
+            if sim.fallen:
+                break
+        return sim
+    kept = run('balance')
+    assert not kept.fallen
+    # the last 5 s: upright and stopped, up to the ripple the disturbances leave (~0.07 m/s)
+    assert max(abs(t) for t, _ in kept.tail) < 0.01
+    assert max(abs(v) for _, v in kept.tail) < 0.1
+    assert abs(kept.state[OMEGA]) < 1e-3
+    assert kept.drive.timed_out and kept.drive.timeout_count > 19_000
+    assert run('zero').fallen
+
+
+def test_the_balance_loop_is_stable_on_the_linearised_model():
+    from wip_sim.balance import BalanceLoop
+    loop = BalanceLoop(VehicleParams())
+    assert all(p.real < 0 for p in loop.closed_loop_poles)
+    assert loop.k_yaw > 0  # tau1 = -k omega opposes the turning
