@@ -72,6 +72,13 @@ class DriveOutput(NamedTuple):
     timed_out: bool  # the watchdog acted
 
 
+def clamp_torques(tau_l: float, tau_r: float, limit: float) -> tuple[float, float, bool]:
+    """Both wheel torques (N*m) clamped to ``+-limit``, and whether either changed."""
+    out_l = min(max(tau_l, -limit), limit)
+    out_r = min(max(tau_r, -limit), limit)
+    return out_l, out_r, out_l != tau_l or out_r != tau_r
+
+
 class MotorDrive:
     """Both wheel drives: torque limit, non-finite guard and the command watchdog."""
 
@@ -90,10 +97,7 @@ class MotorDrive:
         if not (math.isfinite(tau_l) and math.isfinite(tau_r)):
             self.refused_count += 1
             return DriveOutput(self.last[0], self.last[1], False, True, False)
-        lim = self.params.torque_limit
-        out_l = min(max(tau_l, -lim), lim)
-        out_r = min(max(tau_r, -lim), lim)
-        limited = out_l != tau_l or out_r != tau_r
+        out_l, out_r, limited = clamp_torques(tau_l, tau_r, self.params.torque_limit)
         if limited:
             self.limited_count += 1
         self.last = (out_l, out_r)

@@ -13,16 +13,21 @@ import pytest
 from wip_control.tools.processes import wait_for
 
 
-@pytest.mark.timeout(150)
-def test_bringup_exits_non_zero_naming_the_plant_when_it_dies(processes, tmp_path):
-    run_dir = tmp_path / 'run'
+def start_long_run(processes, run_dir: Path) -> tuple[object, dict[str, int]]:
+    """A 600 s lockstep bringup, started: ``(managed bringup, {node: pid})``."""
     managed = processes.start('bringup', bringup_cmd(
         '--config', str(PAPER), '--no-record', '--mode', 'lockstep', '--duration', '600',
         '--run-dir', str(run_dir)))
     text = wait_for(lambda: 'started:' in managed.output() and managed.output(), 90,
                     'bringup to start the run')
-    pid = int(re.search(r'plant \(pid (\d+)\)', text).group(1))
-    os.kill(pid, signal.SIGKILL)
+    return managed, {name: int(pid) for name, pid in re.findall(r'(\w+) \(pid (\d+)\)', text)}
+
+
+@pytest.mark.timeout(150)
+def test_bringup_exits_non_zero_naming_the_plant_when_it_dies(processes, tmp_path):
+    run_dir = tmp_path / 'run'
+    managed, pids = start_long_run(processes, run_dir)
+    os.kill(pids['plant'], signal.SIGKILL)
     code = wait_exit(managed.proc, 60, 'bringup to notice')
     out = managed.output()
     assert code == 1, out
@@ -49,12 +54,7 @@ def test_a_second_ctrl_c_while_stopping_kills_the_rest_cleanly(processes, tmp_pa
     not stop (SIGSTOPped here, so the window is certain) and a second SIGINT: bringup
     SIGKILLs what is left, prints no traceback and still writes its summary."""
     run_dir = tmp_path / 'run'
-    managed = processes.start('bringup', bringup_cmd(
-        '--config', str(PAPER), '--no-record', '--mode', 'lockstep', '--duration', '600',
-        '--run-dir', str(run_dir)))
-    text = wait_for(lambda: 'started:' in managed.output() and managed.output(), 90,
-                    'bringup to start the run')
-    pids = {name: int(pid) for name, pid in re.findall(r'(\w+) \(pid (\d+)\)', text)}
+    managed, pids = start_long_run(processes, run_dir)
     os.kill(pids['reference_model'], signal.SIGSTOP)  # deaf to SIGINT until SIGKILL
     managed.proc.send_signal(signal.SIGINT)
     # plant and controller are stopped before the reference model: then bringup is stuck

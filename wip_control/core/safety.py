@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import math
 from typing import NamedTuple
 
+from wip_sim.actuator import clamp_torques
 from wip_sim.fields import check_fields, HALF_PI, param
 
 
@@ -67,10 +68,7 @@ class TorqueSupervisor:
         if not (math.isfinite(tau_l) and math.isfinite(tau_r)):
             self.nonfinite_count += 1
             return Supervised(0.0, 0.0, False, False)
-        lim = self.params.torque_limit
-        sat_l = min(max(tau_l, -lim), lim)
-        sat_r = min(max(tau_r, -lim), lim)
-        saturated = sat_l != tau_l or sat_r != tau_r
+        sat_l, sat_r, saturated = clamp_torques(tau_l, tau_r, self.params.torque_limit)
         if saturated:
             self.saturation_count += 1
         return Supervised(sat_l, sat_r, saturated, False)
