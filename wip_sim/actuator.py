@@ -41,8 +41,9 @@ class DriveParams:
     ----------
     torque_limit : float
         Per-wheel torque limit of the drives, N*m (finite: every drive has one). The Section VI
-        runs stay below ~40 N*m per wheel; 100 N*m leaves every controller of this project
-        its authority and stops absurd commands (1e3..1e308 N*m) at the drive.
+        runs stay below ~40 N*m per wheel and ``config/default.yaml`` limits its controller to
+        150; 200 N*m leaves every controller of this project its authority (the drive never
+        changes one of its runs) and stops absurd commands (1e3..1e308 N*m) at the drive.
     command_timeout : float
         Plant time without a fresh torque after which the watchdog acts, s (realtime pacing).
     timeout_action : str
@@ -50,8 +51,8 @@ class DriveParams:
         (keep the last torque).
     """
 
-    torque_limit: float = param(100.0, unit='N*m', lo=0.0, lo_open=True)
-    command_timeout: float = param(0.25, unit='s', lo=0.0, lo_open=True)
+    torque_limit: float = param(200.0, unit='N*m', lo=0.0, lo_open=True)
+    command_timeout: float = param(0.1, unit='s', lo=0.0, lo_open=True)
     timeout_action: str = param('balance', unit='', choices=TIMEOUT_ACTIONS)
 
     def __post_init__(self) -> None:

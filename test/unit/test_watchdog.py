@@ -23,30 +23,22 @@ def watchdog() -> InputWatchdog:
 
 def test_nothing_received_is_not_stale():
     w = watchdog()
-    assert w.check(100.0, None, None, 0, True).action is WatchAction.NONE
+    assert w.check(100.0, None, None, 0).action is WatchAction.NONE
 
 
-def test_stale_state_gives_zero_torque_once_counted_then_repeated():
+def test_stale_state_is_counted_once_then_reported_while_stale():
     w = watchdog()
     w.state_arrived(1.0)
     assert w.answered(1.0) is None
-    assert w.check(1.0 + TIMEOUT, 5 * MS, 5 * MS, 0, True).action is WatchAction.NONE  # not >
-    first = w.check(1.6, 5 * MS, 5 * MS, 0, True)
+    assert w.check(1.0 + TIMEOUT, 5 * MS, 5 * MS, 0).action is WatchAction.NONE  # not >
+    first = w.check(1.6, 5 * MS, 5 * MS, 0)
     assert first.action is WatchAction.STALE and first.stale == 'joint_states'
-    assert first.newly_stale and first.zero_torque and first.stamp_ns == 5 * MS
-    again = w.check(1.7, 5 * MS, 5 * MS, 0, True)
-    assert again.action is WatchAction.STALE and not again.newly_stale and again.zero_torque
+    assert first.newly_stale and first.stamp_ns == 5 * MS
+    again = w.check(1.7, 5 * MS, 5 * MS, 0)
+    assert again.action is WatchAction.STALE and not again.newly_stale
     assert w.stale == 'joint_states'
     assert w.answered(2.0) == 'joint_states' and w.stale is None  # fresh again, reported once
     assert w.answered(2.1) is None
-
-
-def test_plant_that_left_the_graph_gets_no_zero_torque():
-    w = watchdog()
-    w.state_arrived(1.0)
-    w.answered(1.0)
-    d = w.check(2.0, 5 * MS, 5 * MS, 0, state_publisher=False)
-    assert d.action is WatchAction.STALE and d.newly_stale and not d.zero_torque
 
 
 def test_finished_run_with_every_state_answered_is_not_stale():
@@ -54,9 +46,9 @@ def test_finished_run_with_every_state_answered_is_not_stale():
     w.state_arrived(1.0)
     w.answered(1.0)
     assert w.set_run_finished(True) and not w.set_run_finished(True)
-    assert w.check(10.0, 5 * MS, 5 * MS, 0, True).action is WatchAction.NONE
+    assert w.check(10.0, 5 * MS, 5 * MS, 0).action is WatchAction.NONE
     # a state still unanswered at the end is watched as before
-    d = w.check(10.0, 6 * MS, 5 * MS, 2, True)
+    d = w.check(10.0, 6 * MS, 5 * MS, 2)
     assert d.action is WatchAction.STALE and d.stale == 'reference_model'
 
 
@@ -65,8 +57,8 @@ def test_lockstep_wait_for_the_newest_state_only_warns():
     w.state_arrived(1.0)
     w.answered(1.0)
     w.state_arrived(1.1)  # state 6 ms arrives, its reference is slow
-    assert w.check(1.5, 6 * MS, 5 * MS, 1, True).action is WatchAction.NONE
-    d = w.check(1.6, 6 * MS, 5 * MS, 1, True)
+    assert w.check(1.5, 6 * MS, 5 * MS, 1).action is WatchAction.NONE
+    d = w.check(1.6, 6 * MS, 5 * MS, 1)
     assert d.action is WatchAction.WAIT and d.stamp_ns == 6 * MS
     assert abs(d.waited - 0.6) < 1e-12  # since the last answer at 1.0 s
     assert w.stale is None  # a wait is not a stale input
@@ -75,9 +67,8 @@ def test_lockstep_wait_for_the_newest_state_only_warns():
 def test_missing_reference_while_states_pile_up_is_stale():
     w = watchdog()
     w.state_arrived(1.0)  # nothing ever answered (the reference node is missing)
-    d = w.check(0.6, 7 * MS, None, 2, state_publisher=False)
-    assert d.action is WatchAction.STALE and d.stale == 'reference_model'
-    assert d.zero_torque  # a stale reference always commands zero, whatever the plant does
+    d = w.check(0.6, 7 * MS, None, 2)
+    assert d.action is WatchAction.STALE and d.stale == 'reference_model' and d.newly_stale
 
 
 def test_command_watchdog_staleness_transitions():

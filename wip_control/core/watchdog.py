@@ -2,16 +2,18 @@
 
 * :class:`InputWatchdog` (the controllers, wall time, ``timeout`` = ``safety.state_timeout``):
 
-  - stale state: no ``joint_states`` for ``timeout`` after the last one was answered -> ERROR
-    and zero torque, repeated while stale as long as a ``joint_states`` publisher is still
-    matched (a hung or killed plant; a plant that ended its run and left the graph cleanly gets
-    no zero-torque stream); once the plant reports ``finished`` and every state was answered,
-    silence is the end of the run, not a stale input (so a recorded run holds exactly one
-    torque per step);
+  - stale state: no ``joint_states`` for ``timeout`` after the last one was answered -> ERROR;
+    once the plant reports ``finished`` and every state was answered, silence is the end of the
+    run, not a stale input;
   - stale reference: states keep arriving but nothing was answered for ``timeout`` (no
-    matching reference) -> zero torque and ERROR. When only the newest state waits (lockstep:
-    the plant waits for this very answer) it only warns, so a slow moment on a busy machine
-    never changes a lockstep run.
+    matching reference) -> ERROR. When only the newest state waits (lockstep: the plant waits
+    for this very answer) it only warns, so a slow moment on a busy machine never changes a
+    lockstep run.
+
+  A stale controller publishes nothing (it used to publish zero torque, which drops an inverted
+  pendulum, and in lockstep stepped the plant with it): the plant's drives bridge the gap by
+  holding the last torque for ``drive.command_timeout`` and then run their balance loop
+  (:mod:`wip_sim.actuator`); in lockstep the plant waits and counts misses.
 * :class:`CommandWatchdog` (the trajectory generator, sim time): ``cmd_vel`` older than
   ``timeout`` is stale (ramped to zero by the shaper).
 
@@ -29,7 +31,7 @@ class WatchAction(enum.Enum):
 
     NONE = 'none'  # nothing to do: nothing received yet, fresh, or the run is over
     WAIT = 'wait'  # lockstep: the newest state waits for its reference; warn (throttled)
-    STALE = 'stale'  # an input is stale: ERROR and (see ``zero_torque``) zero torque
+    STALE = 'stale'  # an input is stale: ERROR (and no torque: the drives take over)
 
 
 class WatchDecision(NamedTuple):
@@ -39,15 +41,11 @@ class WatchDecision(NamedTuple):
     ----------
     action : WatchAction
     stamp_ns : int
-        With ``WAIT`` and ``STALE``: stamp (ns) of the newest state received (the stamp of a
-        zero torque).
+        With ``WAIT`` and ``STALE``: stamp (ns) of the newest state received.
     stale : str or None
         With ``STALE``: the name of the stale input (the state or the reference topic).
     newly_stale : bool
         With ``STALE``: the input was not stale at the previous tick (count it, log, report).
-    zero_torque : bool
-        With ``STALE``: publish a zero torque now. False when the state is stale and its
-        publisher left the graph cleanly (nobody to command at the end of a run).
     waited : float
         With ``WAIT``: wall time (s) since the last answer.
     """
@@ -56,7 +54,6 @@ class WatchDecision(NamedTuple):
     stamp_ns: int = 0
     stale: str | None = None
     newly_stale: bool = False
-    zero_torque: bool = False
     waited: float = 0.0
 
 
@@ -114,7 +111,7 @@ class InputWatchdog:
         return changed
 
     def check(self, now: float, latest_ns: int | None, answered_ns: int | None,
-              pending_states: int, state_publisher: bool) -> WatchDecision:
+              pending_states: int) -> WatchDecision:
         """The decision of one watchdog tick.
 
         Parameters
@@ -127,9 +124,6 @@ class InputWatchdog:
             Stamp (ns) of the last answer, ``None`` before the first.
         pending_states : int
             Unanswered states held for pairing (more than one: the plant moved on).
-        state_publisher : bool
-            A state publisher is still matched (a hung or killed plant is: its DDS lease
-            outlives it; a plant that ended its run and left cleanly is not).
         """
         if latest_ns is None:
             return NOTHING  # nothing received yet: waiting, not stale
@@ -149,8 +143,7 @@ class InputWatchdog:
             return NOTHING
         newly = self.stale != stale
         self.stale = stale
-        zero = stale != self.state_name or state_publisher
-        return WatchDecision(WatchAction.STALE, latest_ns, stale, newly, zero)
+        return WatchDecision(WatchAction.STALE, latest_ns, stale, newly)
 
 
 class Freshness(enum.Enum):

@@ -9,7 +9,8 @@ arithmetic is :class:`wip_control.core.stack.AdaptiveTorqueController` /
 supervision).
 
 Supervision on top of the core's saturation and tilt fault (latched until ``~/reset_fault``):
-a stale ``joint_states`` or reference gives ERROR and zero torque, a lockstep wait only warns,
+a stale ``joint_states`` or reference gives ERROR and no torque (the plant's drives hold, then
+balance), a lockstep wait only warns,
 the plant's ``finished`` on ``/diagnostics`` ends the run (rules and reasons:
 :class:`wip_control.core.watchdog.InputWatchdog`). Each ``joint_states`` must pass the time
 and plausibility gates (:class:`wip_control.core.gates.JointStateGate`: stamps advance, no
@@ -200,8 +201,7 @@ class ControllerNode(StackNode):
     # -- supervision --
     def _watchdog(self, late: float) -> None:
         decision = self.watch.check(time.monotonic(), self.pairer.latest_ns,
-                                    self.pairer.answered_ns, len(self.pairer.states),
-                                    self.state_sub.get_publisher_count() > 0)
+                                    self.pairer.answered_ns, len(self.pairer.states))
         if decision.action is WatchAction.WAIT:
             self.warn_throttled('wait', f'waiting {decision.waited:.2f} s for {self.ref_topic} '
                                 f'stamped {ns_to_s(decision.stamp_ns):.6f}')
@@ -210,10 +210,9 @@ class ControllerNode(StackNode):
         if decision.newly_stale:
             self.counters[STALE_INPUTS] += 1
             self.get_logger().error(f'{decision.stale} stale (no fresh input for '
-                                    f'{self.watch.timeout} s): publishing zero torque')
+                                    f'{self.watch.timeout} s): no torque until it is fresh '
+                                    "(the plant's drives take over)")
             self.diagnostics_changed()
-        if decision.zero_torque:  # not to a plant that left the graph cleanly (run ended)
-            self.torque_pub.publish(self._torque.encode((ns_to_s(decision.stamp_ns), 0.0, 0.0)))
 
     def status(self) -> tuple[int, str, dict[str, Any]]:
         stale = self.watch.stale
@@ -224,7 +223,7 @@ class ControllerNode(StackNode):
             return diagnostics.ERROR, 'FAULT: tilt beyond safety.tilt_limit, zero torque ' \
                 '(call ~/reset_fault)', values
         if stale is not None:
-            return diagnostics.ERROR, f'{stale} stale: zero torque', values
+            return diagnostics.ERROR, f'{stale} stale: no torque (the drives take over)', values
         if self.pairer.latest_ns is None:
             return diagnostics.OK, 'waiting for joint_states', values
         if self.watch.run_finished:
