@@ -1,0 +1,598 @@
+"""The fault-injection harness: the cases, one shared graph per configuration, the checks.
+
+A case is judged on what the issue asks ("the vehicle stays up", not "no traceback"):
+
+* **alive**: every process of the graph still runs (except the one a case kills);
+* **up**: the plant's ``/diagnostics`` ``fell`` is false;
+* **safe torques**: every torque the controller sent (``controller_state``, which no one else
+  publishes) and every torque the plant applied (its ``joint_states`` efforts) is finite and
+  within the drive limit (100 N*m);
+* **counted**: every consumer of the attacked topic counts the case (``messages_rejected`` or
+  another rejection counter on its ``/diagnostics`` grows);
+* **identical**: the lockstep run stays bit-identical to the clean run. The clean run is the
+  in-process loop (``closed_loop.run_sampled``), which the lockstep graph equals bit for bit
+  (``test/ros/test_lockstep_equality.py``): every ``odom`` x, y and every ``controller_state``
+  row the graph published must equal the clean run's at that stamp, and every stamp must be one
+  of the clean run's. A rejected input leaves no trace, so any difference is the input's doing.
+
+Cases run in sequence on one long-running lockstep graph per configuration
+(:class:`Campaign`); the graph is restarted when a case made it differ from the clean run (the
+next case then starts clean), when a process died, or when its sim time nears the end of the
+budget (``config/paper.yaml`` falls by itself at ~7.2 s: its graph runs at most 7 s and is
+compared with the clean run, which does not fall within that).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import json
+import math
+import os
+from pathlib import Path
+import re
+import signal
+import sys
+import time
+from typing import Any
+
+import numpy as np
+import yaml
+
+from wip_control.core.closed_loop import run_sampled
+from wip_control.core.config import load_config, StackConfig
+from wip_control.core.counters import MESSAGES_REJECTED
+from wip_control.tools import graph
+from wip_control.tools.processes import ProcessGroup, ros_environment, wait_for
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent.parent
+CONFIGS = {'default': REPO / 'config' / 'default.yaml', 'paper': REPO / 'config' / 'paper.yaml'}
+#: Sim-time budget of one lockstep graph per config (s) and the stamp after which no new case
+#: starts on it. paper.yaml falls by itself at ~7.2 s; the clean in-process run of 7 s does not.
+BUDGET = {'default': 30.0, 'paper': 7.0}
+LAST_START = {'default': 25.0, 'paper': 5.5}
+TORQUE_LIMIT = 100.0  # N*m: the plant's motor-drive limit (wip_sim.actuator.DriveParams)
+NS = '/wip'
+NODES = ('command', 'trajectory_generator', 'reference_model', 'adaptive_controller', 'plant')
+OUTSIDER = 'fault_outsider'
+CONTROLLER_FIELDS = ('z_yaw', 'z_tilt', 'theta_hat_0', 'theta_hat_1', 'theta_hat_2',
+                     'theta_hat_3', 'tau1', 'tau2', 'tau_left', 'tau_right')
+#: Consumers of every input topic in the adaptive graph (who must count a rejection).
+CONSUMERS = {'cmd_vel': ('trajectory_generator',),
+             'joint_states': ('trajectory_generator', 'adaptive_controller'),
+             'tilt_reference': ('reference_model',),
+             'reference_model': ('adaptive_controller',),
+             'wheel_torque_cmd': ('plant',)}
+KINDS = ('nonfinite', 'huge', 'wrong_length', 'wrong_labels', 'past_stamp', 'future_10',
+         'future_1e6', 'second', 'flood')
+#: Twist has fixed fields and no header: no length, labels or stamps to get wrong.
+NOT_APPLICABLE = {('cmd_vel', k) for k in ('wrong_length', 'wrong_labels', 'past_stamp',
+                                           'future_10', 'future_1e6')}
+# Rejection counters: the common one and any other a node reports (ignored stray torques,
+# clamped commands, refused drive commands, foreign publishers...).
+REJECTION_KEY = re.compile(r'reject|ignored|clamp|limited|refused|foreign|other_pub')
+
+
+def fqn(name: str) -> str:
+    return f'{NS}/{name}'
+
+
+@dataclass(frozen=True)
+class Case:
+    """One fault case: ``family`` (topic, stop, setparam, ...), its target and what is checked.
+
+    ``identical``: the lockstep run must stay bit-identical to the clean run; ``counted``: the
+    consumers must count it.
+    """
+
+    family: str
+    target: str
+    kind: str
+    identical: bool = True
+    counted: bool = True
+    value: Any = None
+
+    @property
+    def name(self) -> str:
+        return f'{self.family}:{self.target}:{self.kind}'
+
+
+def topic_cases() -> list[Case]:
+    out = []
+    for topic in CONSUMERS:
+        for kind in KINDS:
+            if (topic, kind) in NOT_APPLICABLE:
+                continue
+            # cmd_vel is not a per-step topic: any teleop may drive it. An absurd command is
+            # clamped (counted, but it changes the run); a second, plausible teleop is obeyed.
+            changes = topic == 'cmd_vel' and kind in ('huge', 'second')
+            out.append(Case('topic', topic, kind, identical=not changes,
+                            counted=not (topic == 'cmd_vel' and kind == 'second')))
+    return out
+
+
+#: Run-time parameter changes that must be refused (non-finite, out of range, read-only).
+BAD_RUNTIME_PARAMS = (
+    ('adaptive_controller', 'safety.torque_limit', math.nan),
+    ('adaptive_controller', 'adaptive.K', [math.inf, 50.0]),
+    ('adaptive_controller', 'safety.tilt_limit', 5.0),
+    ('trajectory_generator', 'cmd_timeout', math.nan),
+    ('trajectory_generator', 'shaping.accel_limit', -1.0),
+    ('plant', 'lockstep_timeout', math.inf),
+    ('command', 'publish_period', math.nan),
+    ('reference_model', 'lqr.q', [math.nan, 1.0]),
+)
+
+
+def param_cases() -> list[Case]:
+    return [Case('setparam', node, name, counted=False, value=value)
+            for node, name, value in BAD_RUNTIME_PARAMS]
+
+
+def stop_cases() -> list[Case]:
+    """SIGSTOP for a second, then SIGCONT: the lockstep graph must resume, nothing falls."""
+    return [Case('stop', node, 'sigstop_1s', identical=False, counted=False) for node in NODES]
+
+
+def shared_graph_cases() -> list[Case]:
+    """Cases of the shared lockstep graph: identity cases first, then those that change it."""
+    cases = topic_cases() + param_cases()
+    return [c for c in cases if c.identical] + [c for c in cases if not c.identical] + \
+        stop_cases()
+
+
+def kill_cases() -> list[Case]:
+    return [Case('kill', node, 'sigkill', identical=False, counted=False) for node in NODES]
+
+
+#: Bad params files at start: exit status 2, the file and the field named, no traceback.
+START_CASES = ('duplicate_key', 'binary_garbage', 'inf_gain', 'unknown_key')
+#: Hook for the recording faults (bag corruption, disk full): built in another suite. A family
+#: added here gets a ``data_lost`` value in the summary table.
+RECORD_CASES: tuple[str, ...] = ()
+
+
+# ---------------------------------------------------------------------------------------------
+# Results
+
+@dataclass
+class Result:
+    case: str
+    config: str
+    passed: bool
+    detail: str
+    survived: bool | None = None
+    counted: bool | None = None
+    identical: bool | None = None
+    data_lost: str = 'n/a'
+    failures: list[str] = field(default_factory=list)
+
+    def line(self) -> str:
+        return f'case {self.config}/{self.case}: {"PASS" if self.passed else "FAIL"} ' \
+            f'{self.detail}'
+
+
+def judge(case: str, config: str, failures: list[str], notes: list[str],
+          survived: bool | None, counted: bool | None, identical: bool | None) -> Result:
+    detail = '; '.join(failures) if failures else ', '.join(notes)
+    return Result(case, config, not failures, detail, survived, counted, identical,
+                  failures=failures)
+
+
+# ---------------------------------------------------------------------------------------------
+# The clean reference
+
+class Reference:
+    """The clean run of a config (in-process, bit-identical to the lockstep graph)."""
+
+    def __init__(self, cfg: StackConfig) -> None:
+        res = run_sampled(cfg, 'adaptive')
+        sig = res.signals
+        self.period_ns = cfg.plant.sim.period_ns
+        self.t = sig['t']
+        self.xy = np.column_stack([sig['x'], sig['y']])
+        self.cs = np.column_stack([sig[k] for k in CONTROLLER_FIELDS])
+        self.fell = res.fell
+
+    def _index(self, t_ns: np.ndarray) -> np.ndarray:
+        k = t_ns // self.period_ns
+        ok = (t_ns % self.period_ns == 0) & (k >= 0) & (k < len(self.t))
+        return np.where(ok, k, -1)
+
+    def differences(self, odom: np.ndarray, cs: np.ndarray, labels: list[str]) -> list[str]:
+        """What in the received rows differs from the clean run (empty: identical)."""
+        out = []
+        if len(odom):
+            t_ns = odom[:, 0].astype(np.int64)
+            k = self._index(t_ns)
+            bad = k < 0
+            good = ~bad
+            differ = np.zeros(len(k), dtype=bool)
+            differ[good] = np.any(odom[good, 1:] != self.xy[k[good]], axis=1)
+            if bad.any():
+                out.append(f'odom stamp {t_ns[bad][0] / 1e9:.6f} s is not a clean-run stamp')
+            if differ.any():
+                out.append(f'odom differs from the clean run from {t_ns[differ][0] / 1e9:.4f} s')
+        if len(cs) and labels:
+            cols = [[i for i, lab in enumerate(labels) if lab.split(' ')[0] == name][0]
+                    for name in CONTROLLER_FIELDS]
+            t_s = cs[:, 0]
+            t_ns = np.round(t_s * 1e9).astype(np.int64)
+            k = self._index(t_ns)
+            bad = (k < 0) | (t_s != np.where(k >= 0, self.t[np.maximum(k, 0)], np.nan))
+            good = ~bad
+            differ = np.zeros(len(k), dtype=bool)
+            a, b = cs[good][:, cols], self.cs[k[good]]
+            differ[good] = np.any((a != b) & ~(np.isnan(a) & np.isnan(b)), axis=1)
+            if bad.any():
+                out.append(f'controller_state stamped {t_s[bad][0]:.6f} s: not a clean-run '
+                           'stamp (computed from a false input)')
+            if differ.any():
+                out.append('controller_state differs from the clean run from '
+                           f'{t_s[differ][0]:.4f} s')
+        return out
+
+
+# ---------------------------------------------------------------------------------------------
+# A graph and the campaign of cases on it
+
+def outsider_cmd(ctl: Path) -> list[str]:
+    return [sys.executable, str(HERE / 'outsider.py'), str(ctl), '--ns', NS]
+
+
+def config_for(name: str, pacing: str, duration: float) -> StackConfig:
+    return load_config(CONFIGS[name], None, [f'plant.sim.pacing={pacing}',
+                                             f'plant.sim.duration={duration!r}'])
+
+
+class Graph:
+    """The adaptive stack, one process per node, plus the outsider (observer and injector)."""
+
+    def __init__(self, directory: Path, env: dict[str, str], cfg: StackConfig) -> None:
+        self.dir = directory
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.ctl = directory / 'ctl'
+        self.group = ProcessGroup(directory / 'logs', env, sigint_timeout=10.0,
+                                  sigterm_timeout=5.0)
+        self.cfg = cfg
+        self.request = 0
+        self.killed: set[str] = set()
+        names = [n for n in NODES if n != 'plant'] + [OUTSIDER]
+        params = graph.write_params(cfg, directory / 'params.yaml',
+                                    graph.plant_extra(True, names))
+        self.group.start(OUTSIDER, outsider_cmd(self.ctl))
+        for node in graph.nodes_for('adaptive'):
+            self.group.start(node.name, graph.command(
+                node.executable, graph.ros_arguments(node.name, str(params), NS)))
+        try:
+            wait_for(lambda: (self.status() or {}).get('steps', 0) > 20, 90.0,
+                     'the graph to run')
+        except TimeoutError:
+            raise RuntimeError(f'graph did not start:\n{self.group.report(1500)}') from None
+
+    def status(self) -> dict | None:
+        try:
+            return json.loads((self.ctl / 'status.json').read_text())
+        except (OSError, json.JSONDecodeError):
+            return None
+
+    def sim_time(self) -> float:
+        return ((self.status() or {}).get('stamp_ns') or 0) / 1e9
+
+    def dead(self) -> list[str]:
+        return [n for n, m in self.group.processes.items()
+                if n not in self.killed and m.proc.poll() is not None]
+
+    def ask(self, req: dict, timeout: float = 60.0) -> tuple[dict, dict[str, np.ndarray]]:
+        self.request += 1
+        n = self.request
+        path = self.ctl / f'req_{n}.json'
+        tmp = path.with_suffix('.tmp')
+        tmp.write_text(json.dumps(req))
+        os.replace(tmp, path)
+        res_path = self.ctl / f'res_{n}.json'
+
+        def answered() -> bool:
+            return res_path.exists() or self.group.processes[OUTSIDER].proc.poll() is not None
+
+        wait_for(answered, timeout, f'the outsider to answer request {n}', interval=0.02)
+        if not res_path.exists():
+            raise RuntimeError('the outsider died:\n'
+                               + self.group.processes[OUTSIDER].errors()[-1500:])
+        res = json.loads(res_path.read_text())
+        recs = {k: np.load(self.ctl / f'rec_{n}_{k}.npy') for k in ('odom', 'cs', 'js', 'tau')}
+        return res, recs
+
+    def signal(self, name: str, sig: int) -> None:
+        os.kill(self.group.processes[name].proc.pid, sig)
+
+    def close(self) -> None:
+        try:
+            self.group.stop_all()
+        except TimeoutError:
+            pass
+
+
+def counters(status: dict | None) -> int:
+    """Sum of the rejection counters in one node's /diagnostics values."""
+    if not status:
+        return 0
+    total = 0
+    for key, value in status['values'].items():
+        if key == MESSAGES_REJECTED or (REJECTION_KEY.search(key)
+                                        and not key.startswith('subscribers ')):
+            try:
+                total += int(float(value))
+            except ValueError:
+                continue
+    return total
+
+
+def safety_failures(window: dict) -> list[str]:
+    out = []
+    if window['controller_tau_nonfinite'] or window['controller_tau_max'] > TORQUE_LIMIT:
+        out.append(f'controller torque {window["controller_tau_max"]:.4g} N*m '
+                   f'({window["controller_tau_nonfinite"]} non-finite), limit {TORQUE_LIMIT}')
+    if window['effort_nonfinite'] or window['effort_max'] > TORQUE_LIMIT:
+        out.append(f'applied torque {window["effort_max"]:.4g} N*m '
+                   f'({window["effort_nonfinite"]} non-finite), limit {TORQUE_LIMIT}')
+    return out
+
+
+def fell(res: dict) -> bool:
+    plant = (res.get('diag_after') or {}).get(fqn('plant')) or {}
+    return plant.get('values', {}).get('fell') == 'true'
+
+
+class Campaign:
+    """The shared lockstep graph of one config and the cases run on it, in any order asked."""
+
+    def __init__(self, config: str, directory: Path, env: dict[str, str]) -> None:
+        self.config = config
+        self.dir = directory
+        self.env = env
+        self.cfg = config_for(config, 'lockstep', BUDGET[config])
+        self.reference = Reference(self.cfg)
+        self.graph: Graph | None = None
+        self.graphs = 0
+        self.clean = False  # the live graph still equals the clean run
+
+    def fresh_graph(self) -> Graph:
+        self.close()
+        self.graphs += 1
+        self.graph = Graph(self.dir / f'graph{self.graphs}', self.env, self.cfg)
+        self.clean = True
+        # Everything published before the first case belongs to the clean start.
+        res, recs = self.graph.ask({'action': 'observe', 'settle': 0.0})
+        self.clean = not self.reference.differences(recs['odom'], recs['cs'], res['cs_labels'])
+        return self.graph
+
+    def graph_for(self, case: Case) -> Graph:
+        g = self.graph
+        if g is None or g.dead() or g.sim_time() > LAST_START[self.config] or \
+                (case.identical and not self.clean):
+            g = self.fresh_graph()
+        return g
+
+    def run(self, case: Case) -> Result:
+        try:
+            return self._run(case)
+        except (RuntimeError, TimeoutError) as exc:
+            self.clean = False
+            return judge(case.name, self.config, [f'harness: {exc}'], [], None, None, None)
+
+    def _run(self, case: Case) -> Result:
+        g = self.graph_for(case)
+        nodes = [fqn(n) for n in NODES]
+        failures: list[str] = []
+        notes: list[str] = []
+        if case.family == 'topic':
+            res, recs = g.ask({'action': 'inject', 'topic': case.target, 'kind': case.kind,
+                               'nodes': nodes, 'settle': 0.3})
+            notes.append(f'{res.get("sent", 0)} sent')
+        elif case.family == 'setparam':
+            res, recs = g.ask({'action': 'setparam', 'node': case.target, 'name': case.kind,
+                               'value': case.value, 'nodes': nodes, 'settle': 0.1})
+            param = res.get('param') or {}
+            if param.get('successful') is not False:
+                failures.append(f'{case.kind}={case.value} not refused: {param}')
+            else:
+                notes.append(f'refused ({param.get("reason", "")[:60]})')
+        elif case.family == 'stop':
+            stamp0 = g.sim_time()
+            g.signal(case.target, signal.SIGSTOP)
+            time.sleep(1.0)  # the fault: the process is frozen for a second
+            g.signal(case.target, signal.SIGCONT)
+            res, recs = g.ask({'action': 'observe', 'nodes': nodes, 'settle': 1.0})
+            advanced = (res['stamp_after_ns'] or 0) / 1e9
+            if advanced <= stamp0 and not g.dead():
+                failures.append(f'the graph did not resume after SIGCONT (at {stamp0:.3f} s)')
+            else:
+                notes.append(f'resumed, {stamp0:.3f} -> {advanced:.3f} s')
+        else:
+            raise ValueError(case.family)
+        if 'error' in res:
+            failures.append(f'outsider: {res["error"]}')
+        dead = g.dead()
+        if dead:
+            failures.append(f'crashed: {", ".join(dead)}')
+        survived = not dead and not fell(res)
+        if fell(res):
+            failures.append('the vehicle fell')
+        failures += safety_failures(res['window'])
+        counted = None
+        if case.counted:
+            if not res.get('diag_fresh'):
+                notes.append('not every node reported diagnostics after the case')
+            missing = [n for n in CONSUMERS[case.target]
+                       if counters(res['diag_after'].get(fqn(n)))
+                       <= counters(res['diag_before'].get(fqn(n)))]
+            counted = not missing
+            if missing:
+                failures.append(f'not counted by {", ".join(missing)}')
+        identical = None
+        if case.identical:
+            diff = self.reference.differences(recs['odom'], recs['cs'], res['cs_labels'])
+            identical = not diff and self.clean
+            if diff:
+                failures += diff
+                self.clean = False
+            else:
+                notes.append(f'bit-identical to the clean run ({len(recs["cs"])} steps)')
+        elif case.family != 'setparam':
+            if self.reference.differences(recs['odom'], recs['cs'], res['cs_labels']):
+                self.clean = False
+        return judge(case.name, self.config, failures, notes, survived, counted, identical)
+
+    def close(self) -> None:
+        if self.graph is not None:
+            self.graph.close()
+            self.graph = None
+
+
+# ---------------------------------------------------------------------------------------------
+# Kill cases (realtime: the watchdogs act on wall time) and bad parameters at start
+
+KILL_AT = 1.0         # s of sim time when the node is killed
+KILL_WATCH = 2.5      # s wall observed afterwards
+WATCHDOG_BOUND = 0.5  # s of sim time: drive command_timeout (0.25 s) plus a period of margin
+# s wall for a node to refuse a bad params file: parameters are read before any DDS work, a node
+# that refuses does so within ~1-3 s here; one still running after this has accepted the file.
+START_WAIT = 15.0
+
+
+def run_kill(config: str, node: str, directory: Path, env: dict[str, str]) -> Result:
+    name = f'kill:{node}:sigkill'
+    cfg = config_for(config, 'realtime', BUDGET[config])
+    g = Graph(directory, env, cfg)
+    failures: list[str] = []
+    notes: list[str] = []
+    try:
+        wait_for(lambda: g.sim_time() >= KILL_AT, 30.0, 'the realtime graph to reach the kill')
+        g.ask({'action': 'observe'})  # rows before the kill are not judged
+        t_kill = g.sim_time()
+        g.group.kill(node)
+        g.killed.add(node)
+        time.sleep(KILL_WATCH)  # the fault's aftermath is observed for this long
+        nodes = [fqn(n) for n in NODES if n != node]
+        res, recs = g.ask({'action': 'observe', 'nodes': nodes, 'settle': 0.0})
+    except (RuntimeError, TimeoutError) as exc:
+        g.close()
+        return judge(name, config, [f'harness: {exc}'], [], None, None, None)
+    dead = g.dead()
+    if dead:
+        failures.append(f'crashed: {", ".join(dead)}')
+    failures += safety_failures(res['window'])
+    js, tau = recs['js'], recs['tau']
+    if node == 'adaptive_controller':
+        late = js[js[:, 0] / 1e9 > t_kill + WATCHDOG_BOUND]
+        stale = late[np.any(late[:, 1:3] != 0.0, axis=1)]
+        if not len(late):
+            failures.append('no state after the kill: the plant stopped')
+        elif len(stale):
+            failures.append(f'stale torque still applied {stale[-1, 0] / 1e9 - t_kill:.2f} s '
+                            f'after the controller died ({len(stale)} states; drive watchdog)')
+        else:
+            notes.append(f'drive zeroed the torque within {WATCHDOG_BOUND} s')
+    elif node == 'plant':
+        zero = tau[(tau[:, 2] == 0.0) & (tau[:, 3] == 0.0)] if len(tau) else tau
+        if not len(zero):
+            failures.append('the controller did not command zero torque after the plant died')
+        else:
+            notes.append('controller commanded zero torque')
+    if node != 'plant':
+        if fell(res):
+            tilt = js[:, 3] if len(js) else np.zeros(1)
+            failures.append(f'the vehicle fell after {node} died (|tilt| up to '
+                            f'{np.nanmax(np.abs(tilt)):.2f} rad)')
+        if not len(js):
+            failures.append('no state after the kill')
+    g.close()
+    survived = not dead and (node == 'plant' or not fell(res))
+    return judge(name, config, failures, notes, survived, None, None)
+
+
+def bad_params_file(config: str, kind: str, directory: Path) -> tuple[Path, str, list[str]]:
+    """A params file with one defect for ``adaptive_controller``; returns (file, node, the
+    texts the error must contain besides the file name)."""
+    node = 'adaptive_controller'
+    doc = graph.params_file_document(config_for(config, 'lockstep', BUDGET[config]))
+    section = doc[f'/**/{node}']['ros__parameters']
+    path = directory / f'{kind}.yaml'
+    if kind == 'duplicate_key':
+        text = yaml.safe_dump(doc, sort_keys=False)
+        lines = text.splitlines()
+        i = next(i for i, ln in enumerate(lines) if ln.strip().startswith('tilt_limit:')
+                 and i > text[:text.index(f'/**/{node}')].count('\n'))
+        lines.insert(i + 1, lines[i].split(':')[0] + ': 0.5')
+        path.write_text('\n'.join(lines) + '\n')
+        return path, node, ['tilt_limit']
+    if kind == 'binary_garbage':
+        path.write_bytes(np.random.default_rng(0).integers(0, 256, 4096, np.uint8).tobytes())
+        return path, node, []
+    if kind == 'inf_gain':
+        section['adaptive']['K'] = [math.inf, 50.0]
+        path.write_text(yaml.safe_dump(doc, sort_keys=False))
+        return path, node, ['adaptive.K']
+    if kind == 'unknown_key':
+        section['adaptive']['bogus_gain'] = 1.0
+        path.write_text(yaml.safe_dump(doc, sort_keys=False))
+        return path, node, ['adaptive.bogus_gain']
+    raise ValueError(kind)
+
+
+def run_start(config: str, kind: str, directory: Path, env: dict[str, str]) -> Result:
+    name = f'start:adaptive_controller:{kind}'
+    directory.mkdir(parents=True, exist_ok=True)
+    path, node, texts = bad_params_file(config, kind, directory)
+    group = ProcessGroup(directory / 'logs', env)
+    try:
+        managed = group.start(node, graph.command(node, graph.ros_arguments(node, str(path))))
+        try:
+            wait_for(lambda: managed.proc.poll() is not None, START_WAIT,
+                     f'{node} to refuse {kind}')
+        except TimeoutError:
+            return judge(name, config, [f'accepted {kind}: still running after {START_WAIT} s'],
+                         [], None, None, None)
+        code = managed.proc.returncode
+        err = managed.errors() + managed.output()
+    finally:
+        group.stop_all()
+    failures = []
+    if code != 2:
+        failures.append(f'exit status {code}, expected 2')
+    if 'Traceback' in err:
+        failures.append('a traceback: ' + err[err.index('Traceback'):][:200].replace('\n', ' | '))
+    for text in [path.name, *texts]:
+        if text not in err:
+            failures.append(f'{text!r} not named')
+    notes = [err.strip().splitlines()[-1][:120] if err.strip() else '']
+    return judge(name, config, failures, notes, None, None, None)
+
+
+def environment(domain_id: int) -> dict[str, str]:
+    """As ``test/conftest.py``'s ``ros_env``: own domain, localhost, this checkout first."""
+    env = ros_environment(domain_id)
+    env['PYTHONPATH'] = os.pathsep.join(p for p in (str(REPO), env.get('PYTHONPATH', '')) if p)
+    return env
+
+
+def write_summary(results: list[Result], path: Path) -> None:
+    """The table of every case (Markdown at ``path``, JSON next to it)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+
+    def mark(v: bool | None) -> str:
+        return '-' if v is None else ('yes' if v else 'NO')
+
+    lines = ['| config | case | result | survived | counted | identical | data lost | detail |',
+             '|---|---|---|---|---|---|---|---|']
+    for r in results:
+        lines.append(f'| {r.config} | {r.case} | {"PASS" if r.passed else "FAIL"} | '
+                     f'{mark(r.survived)} | {mark(r.counted)} | {mark(r.identical)} | '
+                     f'{r.data_lost} | {r.detail.replace("|", "/")} |')
+    passed = sum(r.passed for r in results)
+    lines += ['', f'{len(results)} cases tried, {passed} passed, {len(results) - passed} failed; '
+              f'survived: {sum(bool(r.survived) for r in results)}']
+    path.write_text('\n'.join(lines) + '\n')
+    path.with_suffix('.json').write_text(json.dumps(
+        [r.__dict__ for r in results], indent=1, default=str) + '\n')
