@@ -280,8 +280,10 @@ class Graph:
         return ((self.status() or {}).get('stamp_ns') or 0) / 1e9
 
     def dead(self) -> list[str]:
+        # A clean exit (status 0) is the end of the run (the plant finished, the others
+        # follow it), not a crash.
         return [n for n, m in self.group.processes.items()
-                if n not in self.killed and m.proc.poll() is not None]
+                if n not in self.killed and m.proc.poll() not in (None, 0)]
 
     def ask(self, req: dict, timeout: float = 60.0) -> tuple[dict, dict[str, np.ndarray]]:
         self.request += 1
@@ -369,7 +371,9 @@ class Campaign:
 
     def graph_for(self, case: Case) -> Graph:
         g = self.graph
-        if g is None or g.dead() or g.sim_time() > LAST_START[self.config] or \
+        ended = g is not None and any(m.proc.poll() is not None
+                                      for m in g.group.processes.values())
+        if g is None or ended or g.sim_time() > LAST_START[self.config] or \
                 (case.identical and not self.clean):
             g = self.fresh_graph()
         return g
@@ -434,6 +438,8 @@ class Campaign:
         if case.identical:
             diff = self.reference.differences(recs['odom'], recs['cs'], res['cs_labels'])
             identical = not diff and self.clean
+            if not len(recs['cs']):
+                failures.append('the graph did not advance during the case')
             if diff:
                 failures += diff
                 self.clean = False

@@ -261,8 +261,9 @@ class Outsider(Node):
     def inject(self, executor: SingleThreadedExecutor, topic: str, kind: str) -> int:
         pub = self.pubs[topic]
         deadline = time.monotonic() + 10.0
-        while pub.get_subscription_count() < 2 or (topic != 'cmd_vel'
-                                                   and topic not in self.latest):
+        need = 1 if topic == 'cmd_vel' else 2  # the stack's consumers (+ this node)
+        while pub.get_subscription_count() < need or (topic != 'cmd_vel'
+                                                      and topic not in self.latest):
             if time.monotonic() > deadline:
                 raise RuntimeError(f'no subscriber or no message on {topic}')
             executor.spin_once(timeout_sec=0.01)
