@@ -6,7 +6,7 @@ A case is judged on what the issue asks ("the vehicle stays up", not "no traceba
 * **up**: the plant's ``/diagnostics`` ``fell`` is false;
 * **safe torques**: every torque the controller sent (``controller_state``, which no one else
   publishes) and every torque the plant applied (its ``joint_states`` efforts) is finite and
-  within the drive limit (100 N*m);
+  within the plant's drive limit (``DriveParams().torque_limit``);
 * **counted**: every consumer of the attacked topic counts the case (``messages_rejected`` or
   another rejection counter on its ``/diagnostics`` grows);
 * **identical**: the lockstep run stays bit-identical to the clean run. The clean run is the
@@ -43,6 +43,7 @@ from wip_control.core.config import load_config, StackConfig
 from wip_control.core.counters import MESSAGES_REJECTED
 from wip_control.tools import graph
 from wip_control.tools.processes import ProcessGroup, ros_environment, wait_for
+from wip_sim.actuator import DriveParams
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent.parent
@@ -51,7 +52,7 @@ CONFIGS = {'default': REPO / 'config' / 'default.yaml', 'paper': REPO / 'config'
 #: starts on it. paper.yaml falls by itself at ~7.2 s; the clean in-process run of 7 s does not.
 BUDGET = {'default': 30.0, 'paper': 7.0}
 LAST_START = {'default': 25.0, 'paper': 5.5}
-TORQUE_LIMIT = 100.0  # N*m: the plant's motor-drive limit (wip_sim.actuator.DriveParams)
+TORQUE_LIMIT = DriveParams().torque_limit  # N*m: the plant's motor-drive limit
 NS = '/wip'
 NODES = ('command', 'trajectory_generator', 'reference_model', 'adaptive_controller', 'plant')
 OUTSIDER = 'fault_outsider'
