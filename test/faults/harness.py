@@ -462,7 +462,7 @@ class Campaign:
 
 KILL_AT = 1.0         # s of sim time when the node is killed
 KILL_WATCH = 2.5      # s wall observed afterwards
-WATCHDOG_BOUND = 0.5  # s of sim time: drive command_timeout (0.25 s) plus a period of margin
+WATCHDOG_BOUND = 0.3  # s of sim time: drive command_timeout (0.1 s) plus margin for latency
 # s wall for a node to refuse a bad params file: parameters are read before any DDS work, a node
 # that refuses does so within ~1-3 s here; one still running after this has accepted the file.
 START_WAIT = 15.0
@@ -479,6 +479,7 @@ def run_kill(config: str, node: str, directory: Path, env: dict[str, str]) -> Re
         g.ask({'action': 'observe'})  # rows before the kill are not judged
         t_kill = g.sim_time()
         g.group.kill(node)
+        wall_kill = time.monotonic()  # CLOCK_MONOTONIC: the same clock as the outsider's
         g.killed.add(node)
         time.sleep(KILL_WATCH)  # the fault's aftermath is observed for this long
         nodes = [fqn(n) for n in NODES if n != node]
@@ -492,21 +493,37 @@ def run_kill(config: str, node: str, directory: Path, env: dict[str, str]) -> Re
     failures += safety_failures(res['window'])
     js, tau = recs['js'], recs['tau']
     if node == 'adaptive_controller':
+        # The drives' watchdog: after drive.command_timeout the dead controller's last torque is
+        # no longer applied (the balance loop's torques are) and the plant reports it.
+        before = js[js[:, 0] / 1e9 <= t_kill]
         late = js[js[:, 0] / 1e9 > t_kill + WATCHDOG_BOUND]
-        stale = late[np.any(late[:, 1:3] != 0.0, axis=1)]
+        plant = (res.get('diag_after') or {}).get(fqn('plant')) or {}
+        timeouts = int(float(plant.get('values', {}).get('drive_timeouts', '0') or 0))
         if not len(late):
             failures.append('no state after the kill: the plant stopped')
-        elif len(stale):
-            failures.append(f'stale torque still applied {stale[-1, 0] / 1e9 - t_kill:.2f} s '
-                            f'after the controller died ({len(stale)} states; drive watchdog)')
+        elif len(before):
+            last = before[-1, 1:3]
+            stale = late[np.all(late[:, 1:3] == last, axis=1)]
+            if len(stale):
+                failures.append(f'the torque of the dead controller still applied '
+                                f'{stale[-1, 0] / 1e9 - t_kill:.2f} s after it died '
+                                f'({len(stale)} states)')
+        if not timeouts:
+            failures.append('the plant reports no drive watchdog timeout')
         else:
-            notes.append(f'drive zeroed the torque within {WATCHDOG_BOUND} s')
+            notes.append(f'drive watchdog took over within {WATCHDOG_BOUND} s '
+                         f'({timeouts} periods)')
     elif node == 'plant':
-        zero = tau[(tau[:, 2] == 0.0) & (tau[:, 3] == 0.0)] if len(tau) else tau
-        if not len(zero):
-            failures.append('the controller did not command zero torque after the plant died')
+        # A stale controller reports ERROR and goes silent (no torque into a dead plant).
+        ctrl = (res.get('diag_after') or {}).get(fqn('adaptive_controller')) or {}
+        late_tau = tau[tau[:, 0] > wall_kill + 0.5] if len(tau) else tau  # wall s
+        if ctrl.get('level') != 2 or 'stale' not in ctrl.get('message', ''):
+            failures.append(f'the controller does not report its state stale: '
+                            f'{ctrl.get("message")!r}')
+        elif len(late_tau):
+            failures.append(f'the controller kept commanding ({len(late_tau)} torques)')
         else:
-            notes.append('controller commanded zero torque')
+            notes.append('controller reports stale state and commands nothing')
     if node != 'plant':
         if fell(res):
             tilt = js[:, 3] if len(js) else np.zeros(1)

@@ -73,13 +73,29 @@ def test_states_beyond_the_bounds_are_rejected_with_a_reason(kw):
 
 
 def test_a_jump_the_vehicle_cannot_make_in_the_elapsed_time_is_rejected():
-    gate = StateGate(PlausibilityParams(tilt_rate_max=20.0, wheel_rate_max=200.0))
+    gate = StateGate(PlausibilityParams(tilt_rate_max=20.0, wheel_rate_max=200.0,
+                                        tilt_acc_max=100.0))
     assert gate.check(0, meas(tilt=0.0)) is None
     gate.commit(0, meas(tilt=0.0))
     assert 'tilt moved' in gate.check(1 * MS, meas(tilt=1.3))  # 1300 rad/s
     assert 'wheel_pos_l moved' in gate.check(1 * MS, meas(wheel_pos_l=5.0))
-    # the same change is believable when enough time has passed: 1.3 rad in 0.1 s = 13 rad/s
-    assert gate.check(100 * MS, meas(tilt=1.3, tilt_rate=13.0)) is None
+    assert 'tilt_rate changed' in gate.check(1 * MS, meas(tilt_rate=1.0))  # 1000 rad/s^2
+    # the same tilt is believable when enough time has passed, at a consistent rate:
+    # 0.45 rad in 0.1 s while the rate goes 0 -> 9 rad/s (90 rad/s^2)
+    assert gate.check(100 * MS, meas(tilt=0.45, tilt_rate=9.0)) is None
+
+
+def test_a_copy_of_the_state_with_a_shifted_tilt_is_not_the_vehicles_motion():
+    """The plausible-but-false publisher: the real next state with its tilt shifted (0.02 rad
+    is beyond the rate bound already; 0.005 rad is caught by the consistency of the rates)."""
+    gate = StateGate(PlausibilityParams())
+    rate = 0.5  # rad/s, constant: tilt = rate t
+    gate.commit(0, meas(tilt=0.0, tilt_rate=rate))
+    real = meas(tilt=rate * 1e-3, tilt_rate=rate)
+    assert 'faster than' in gate.check(1 * MS, real._replace(tilt=real.tilt + 0.02))
+    reason = gate.check(1 * MS, real._replace(tilt=real.tilt + 0.005))
+    assert reason is not None and 'not the motion' in reason
+    assert gate.check(1 * MS, real) is None
 
 
 def test_a_real_motion_at_the_rate_limit_passes():
@@ -100,15 +116,31 @@ def test_plausibility_limits_are_validated():
 
 def test_joint_state_gate_admits_new_states_and_identical_repeats_only():
     gate = JointStateGate(100 * MS, PlausibilityParams())
-    assert gate.admit(0, meas()) is None
-    assert gate.admit(1 * MS, meas(tilt=0.001)) is None
-    assert gate.admit(1 * MS, meas(tilt=0.001)) is None  # lockstep republished it
-    assert 'different state' in gate.admit(1 * MS, meas(tilt=0.002))  # somebody else's
-    assert 'before the last accepted' in gate.admit(0, meas())  # stamp 0: never a restart
-    assert 'ahead' in gate.admit(10**15, meas(tilt=0.001))
+
+    def state(k: int, shift: float = 0.0) -> Measurement:  # tilt = 1 rad/s * t
+        return meas(tilt=k * 1e-3 + shift, tilt_rate=1.0)
+    assert gate.admit(0, state(0)) is None
+    assert gate.admit(1 * MS, state(1)) is None
+    assert gate.admit(1 * MS, state(1)) is None  # lockstep republished it
+    assert 'different state' in gate.admit(1 * MS, state(1, 1e-9))  # somebody else's
+    assert 'before the last accepted' in gate.admit(0, state(0))  # stamp 0: never a restart
+    assert 'ahead' in gate.admit(10**15, state(1))
     assert 'tilt moved' in gate.admit(2 * MS, meas(tilt=1.3))
     # a rejected state moves nothing: the real next state is still accepted
-    assert gate.admit(2 * MS, meas(tilt=0.002)) is None
+    assert gate.admit(2 * MS, state(2)) is None
     assert gate.rejected == 4
     gate.reset()
     assert gate.admit(0, meas()) is None
+
+
+def test_a_reference_must_answer_a_state_and_stay_in_bounds():
+    from wip_control.core.gates import reference_verdict
+    p = PlausibilityParams(stamp_horizon=0.5, reference_max=1e6)
+    ok = [0.01, 0.1, -0.2, 3.0]
+    assert reference_verdict(10 * MS, [0.01, *ok[1:]], 9 * MS, 10 * MS, p) is None
+    assert reference_verdict(9 * MS, ok, 9 * MS, 10 * MS, p) is None  # a repeat: the pairer's
+    assert 'before the last answer' in reference_verdict(8 * MS, ok, 9 * MS, 10 * MS, p)
+    assert 'ahead of the newest state' in reference_verdict(10 * MS + 10**10, ok, 9 * MS,
+                                                            10 * MS, p)
+    assert 'element 2' in reference_verdict(10 * MS, [0.01, 0.1, 1e308, 0.0], 9 * MS, 10 * MS,
+                                            p)

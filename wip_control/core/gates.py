@@ -11,15 +11,19 @@ These gates are the next layers of the defence in depth (DESIGN.md "Safety and b
   an explicit :meth:`StampGate.reset`.
 * :class:`StateGate` -- **plausibility** of a ``joint_states`` measurement: the tilt stays
   away from the model's singularity at pi/2, rates stay within what the vehicle can do, and
-  between two accepted states nothing moves faster than those rates allow in the plant time
-  that elapsed (a wheel position of 1e308, or a tilt of 1.3 rad one period after 0.0, is not a
-  state of this vehicle, whoever sent it).
+  between two accepted states the motion is consistent with bounded accelerations over the
+  plant time that elapsed: a rate changes by at most ``acc_max dt``, and a position by the
+  mean of the two rates times ``dt`` give or take ``acc_max dt^2 / 2`` (the mean of the two
+  one-sided Taylor bounds). A wheel position of 1e308, a tilt of 1.3 rad one period after 0.0,
+  or a copy of the plant's state with its tilt shifted by 0.02 rad (detectable at 1 ms: the
+  bound is 5e-5 rad) is not a state of this vehicle, whoever sent it.
 
 Pure: integer nanoseconds and floats in, a verdict out; the nodes count and report rejections.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 import enum
 
@@ -98,9 +102,18 @@ class PlausibilityParams:
         Largest believable wheel angle magnitude, rad (1e6 rad is 500 km at R = 0.5 m).
     effort_max : float
         Largest believable reported wheel torque magnitude, N*m.
+    tilt_acc_max : float
+        Largest believable tilt acceleration, rad/s^2 (the Section VI vehicle reaches ~4 with
+        200 N*m per wheel; 100 leaves a wide margin for other vehicles and conventions).
+    wheel_acc_max : float
+        Largest believable wheel angular acceleration, rad/s^2 (Section VI: ~35).
     stamp_horizon : float
         Largest step ahead of a stamp over the last accepted one and the node's clock, s
         (:class:`StampGate`).
+    reference_max : float
+        Largest believable magnitude of any element but the stamp of a reference array
+        (``tilt_reference``, ``reference_model``: angles, rates, gains, forces; the largest in
+        a run of this project are gains of ~1e3), in the element's unit.
     """
 
     tilt_max: float = param(1.56, unit='rad', lo=0.0, hi=HALF_PI, lo_open=True, hi_open=True)
@@ -108,7 +121,10 @@ class PlausibilityParams:
     wheel_rate_max: float = param(200.0, unit='rad/s', lo=0.0, lo_open=True)
     wheel_angle_max: float = param(1e6, unit='rad', lo=0.0, lo_open=True)
     effort_max: float = param(1e4, unit='N*m', lo=0.0, lo_open=True)
+    tilt_acc_max: float = param(100.0, unit='rad/s^2', lo=0.0, lo_open=True)
+    wheel_acc_max: float = param(500.0, unit='rad/s^2', lo=0.0, lo_open=True)
     stamp_horizon: float = param(0.5, unit='s', lo=0.0, lo_open=True)
+    reference_max: float = param(1e6, unit='1', lo=0.0, lo_open=True)
 
     def __post_init__(self) -> None:
         check_fields(self, 'plausibility')
@@ -171,12 +187,23 @@ class StateGate:
         if dt <= 0.0:
             return None  # repeats and order are the stamp gate's business
         p = self.params
-        for name, rate in (('tilt', p.tilt_rate_max), ('wheel_pos_l', p.wheel_rate_max),
-                           ('wheel_pos_r', p.wheel_rate_max)):
-            change = abs(getattr(m, name) - getattr(m0, name))
-            if not change <= rate * dt + JUMP_SLACK:
-                return (f'{name} moved {change:.4g} in {dt:.4g} s: faster than this vehicle '
-                        f'can ({rate} per s)')
+        for pos, vel, rate, acc in (('tilt', 'tilt_rate', p.tilt_rate_max, p.tilt_acc_max),
+                                    ('wheel_pos_l', 'wheel_vel_l', p.wheel_rate_max,
+                                     p.wheel_acc_max),
+                                    ('wheel_pos_r', 'wheel_vel_r', p.wheel_rate_max,
+                                     p.wheel_acc_max)):
+            change = getattr(m, pos) - getattr(m0, pos)
+            if not abs(change) <= rate * dt + JUMP_SLACK:
+                return (f'{pos} moved {abs(change):.4g} in {dt:.4g} s: faster than this '
+                        f'vehicle can ({rate} per s)')
+            w0, w1 = getattr(m0, vel), getattr(m, vel)
+            if not abs(w1 - w0) <= acc * dt + JUMP_SLACK:
+                return (f'{vel} changed by {abs(w1 - w0):.4g} in {dt:.4g} s: beyond the '
+                        f'acceleration bound {acc}')
+            expected = 0.5 * (w0 + w1) * dt
+            if not abs(change - expected) <= 0.5 * acc * dt * dt + JUMP_SLACK:
+                return (f'{pos} moved {change:.6g} in {dt:.4g} s where its rates give '
+                        f'{expected:.6g}: not the motion of this vehicle')
         return None
 
 
@@ -221,3 +248,28 @@ class JointStateGate:
         """An explicit reset of the vehicle (new run): forget stamps and the reference state."""
         self.stamps.reset()
         self.states.reset()
+
+
+def reference_verdict(t_ns: int, values: Sequence[float], answered_ns: int | None,
+                      latest_ns: int | None, params: PlausibilityParams) -> str | None:
+    """Why a reference array stamped ``t_ns`` is not used (None: pair it with its state).
+
+    A reference answers a state: its stamp is never before the last answer (a stamp equal to
+    it is a repeat, which the pairer drops silently), nor more than ``stamp_horizon`` ahead of
+    the newest state; and no element but the stamp is beyond ``reference_max``.
+    """
+    if answered_ns is not None and t_ns < answered_ns:
+        return f'stamp {t_ns * 1e-9:.9f} s is before the last answer {answered_ns * 1e-9:.9f} s'
+    if t_ns - (latest_ns or 0) > params.stamp_horizon * 1e9:
+        return (f'stamp {t_ns * 1e-9:.9f} s is more than {params.stamp_horizon:g} s ahead of '
+                'the newest state')
+    return beyond_reference_max(values, params)
+
+
+def beyond_reference_max(values: Sequence[float], params: PlausibilityParams) -> str | None:
+    """Why a reference array's values are not believable (None: they are), the stamp apart."""
+    bound = params.reference_max
+    for i, v in enumerate(values[1:], start=1):
+        if not abs(v) <= bound:
+            return f'element {i} = {v:.4g} beyond plausibility.reference_max = {bound:g}'
+    return None

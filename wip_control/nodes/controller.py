@@ -37,7 +37,7 @@ from std_srvs.srv import Trigger
 
 from wip_control.core.config import AdaptiveConfig, BaselineConfig
 from wip_control.core.counters import STALE_INPUTS
-from wip_control.core.gates import JointStateGate
+from wip_control.core.gates import JointStateGate, reference_verdict
 from wip_control.core.pairing import Arrival, Pair, StampPairer
 from wip_control.core.stack import (
     AdaptiveTorqueController,
@@ -167,7 +167,13 @@ class ControllerNode(StackNode):
         values = self.decode_or_reject(self._ref.decode, buf, self.ref_topic)
         if values is None:
             return
-        pair = self.pairer.offer_reference(codecs.stamp_ns_of(values), values)
+        t_ns = codecs.stamp_ns_of(values)
+        reason = reference_verdict(t_ns, values, self.pairer.answered_ns, self.pairer.latest_ns,
+                                   self.cfg.plausibility)
+        if reason is not None:
+            self.reject(self.ref_topic, reason)
+            return
+        pair = self.pairer.offer_reference(t_ns, values)
         if pair is not None:
             self._compute(pair)
 

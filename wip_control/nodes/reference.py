@@ -18,7 +18,7 @@ from typing import Any
 from std_msgs.msg import Float64MultiArray
 
 from wip_control.core.config import ReferenceConfig
-from wip_control.core.gates import Stamp, StampGate
+from wip_control.core.gates import beyond_reference_max, Stamp, StampGate
 from wip_control.core.pairing import AnswerCache, Arrival
 from wip_control.core.stack import reference_to_array, ReferenceGenerator, TrajectorySample
 from wip_control.ros import codecs, qos, spin
@@ -63,6 +63,10 @@ class ReferenceNode(StackNode):
         if verdict is not Stamp.NEW:
             self.reject(TILT_REFERENCE, f'stamp {ns_to_s(t_ns):.9f} s: {verdict.value} '
                         '(stamps advance; never a restart)')
+            return
+        reason = beyond_reference_max(values, self.cfg.plausibility)
+        if reason is not None:
+            self.reject(TILT_REFERENCE, reason)
             return
         self.stamps.commit(t_ns)
         sample = TrajectorySample(*values)

@@ -122,7 +122,9 @@ def node_main(factory: Callable[[], StackNode], args: list[str] | None = None) -
         run_nodes([node])
         return node.exit_code
     except StartupError as exc:
-        print(f'[{name}] cannot start: {exc}', file=sys.stderr, flush=True)
+        files = params_files(argv)
+        where = f' (parameters file: {", ".join(files)})' if files else ''
+        print(f'[{name}] cannot start: {exc}{where}', file=sys.stderr, flush=True)
         return 2
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0 if node is None else node.exit_code
