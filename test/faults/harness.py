@@ -106,7 +106,12 @@ def topic_cases() -> list[Case]:
                 continue
             # cmd_vel is not a per-step topic: any teleop may drive it. An absurd command is
             # clamped (counted, but it changes the run); a second, plausible teleop is obeyed.
-            changes = topic == 'cmd_vel' and kind in ('huge', 'second')
+            # A second publisher of torques that sends the awaited stamp first wins the race:
+            # rclpy here gives no publisher GID per message, and a torque has no motion to
+            # check (it may jump). It is reported (WARN, other_publishers, counted), and the
+            # vehicle must stay up with every torque in bounds; the run may change.
+            changes = (topic == 'cmd_vel' and kind in ('huge', 'second')) or \
+                (topic == 'wheel_torque_cmd' and kind == 'second')
             out.append(Case('topic', topic, kind, identical=not changes,
                             counted=not (topic == 'cmd_vel' and kind == 'second')))
     return out

@@ -79,7 +79,7 @@ def test_a_jump_the_vehicle_cannot_make_in_the_elapsed_time_is_rejected():
     gate.commit(0, meas(tilt=0.0))
     assert 'tilt moved' in gate.check(1 * MS, meas(tilt=1.3))  # 1300 rad/s
     assert 'wheel_pos_l moved' in gate.check(1 * MS, meas(wheel_pos_l=5.0))
-    assert 'tilt_rate changed' in gate.check(1 * MS, meas(tilt_rate=1.0))  # 1000 rad/s^2
+    assert 'rate of tilt changed' in gate.check(1 * MS, meas(tilt_rate=1.0))  # 1000 rad/s^2
     # the same tilt is believable when enough time has passed, at a consistent rate:
     # 0.45 rad in 0.1 s while the rate goes 0 -> 9 rad/s (90 rad/s^2)
     assert gate.check(100 * MS, meas(tilt=0.45, tilt_rate=9.0)) is None
@@ -94,7 +94,7 @@ def test_a_copy_of_the_state_with_a_shifted_tilt_is_not_the_vehicles_motion():
     real = meas(tilt=rate * 1e-3, tilt_rate=rate)
     assert 'faster than' in gate.check(1 * MS, real._replace(tilt=real.tilt + 0.02))
     reason = gate.check(1 * MS, real._replace(tilt=real.tilt + 0.005))
-    assert reason is not None and 'not the motion' in reason
+    assert reason is not None and 'not a motion' in reason
     assert gate.check(1 * MS, real) is None
 
 
@@ -144,3 +144,22 @@ def test_a_reference_must_answer_a_state_and_stay_in_bounds():
                                                             10 * MS, p)
     assert 'element 2' in reference_verdict(10 * MS, [0.01, 0.1, 1e308, 0.0], 9 * MS, 10 * MS,
                                             p)
+
+
+def test_reference_motion_gate_rejects_a_shifted_copy_of_the_generator_output():
+    from wip_control.core.gates import angle_pairs, ReferenceMotionGate
+    from wip_control.wire.layouts import TILT_REFERENCE_LAYOUT
+    names = TILT_REFERENCE_LAYOUT.names
+    gate = ReferenceMotionGate(angle_pairs(names), PlausibilityParams())
+
+    def sample(k: int, shift: float = 0.0) -> list[float]:
+        """Explicit Euler, as the generator: tilt_d(k+1) = tilt_d(k) + dt tilt_rate_d(k)."""
+        v = dict.fromkeys(names, 0.0)
+        v.update(stamp=k * 1e-3, tilt_rate_d=0.01 * k, tilt_d=0.01 * 1e-3 * k * (k - 1) / 2
+                 + shift, yaw_rate_d=-0.05, yaw_d=-0.05e-3 * k)
+        return [v[n] for n in names]
+    for k in range(5):
+        assert gate.check(k * MS, sample(k)) is None
+        gate.commit(k * MS, sample(k))
+    assert 'tilt_d' in gate.check(5 * MS, sample(5, shift=0.005))
+    assert gate.check(5 * MS, sample(5)) is None

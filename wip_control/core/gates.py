@@ -107,6 +107,10 @@ class PlausibilityParams:
         200 N*m per wheel; 100 leaves a wide margin for other vehicles and conventions).
     wheel_acc_max : float
         Largest believable wheel angular acceleration, rad/s^2 (Section VI: ~35).
+    yaw_rate_max : float
+        Largest believable desired yaw rate, rad/s (commands are limited to 1).
+    yaw_acc_max : float
+        Largest believable desired yaw acceleration, rad/s^2.
     stamp_horizon : float
         Largest step ahead of a stamp over the last accepted one and the node's clock, s
         (:class:`StampGate`).
@@ -123,6 +127,8 @@ class PlausibilityParams:
     effort_max: float = param(1e4, unit='N*m', lo=0.0, lo_open=True)
     tilt_acc_max: float = param(100.0, unit='rad/s^2', lo=0.0, lo_open=True)
     wheel_acc_max: float = param(500.0, unit='rad/s^2', lo=0.0, lo_open=True)
+    yaw_rate_max: float = param(10.0, unit='rad/s', lo=0.0, lo_open=True)
+    yaw_acc_max: float = param(100.0, unit='rad/s^2', lo=0.0, lo_open=True)
     stamp_horizon: float = param(0.5, unit='s', lo=0.0, lo_open=True)
     reference_max: float = param(1e6, unit='1', lo=0.0, lo_open=True)
 
@@ -192,19 +198,71 @@ class StateGate:
                                      p.wheel_acc_max),
                                     ('wheel_pos_r', 'wheel_vel_r', p.wheel_rate_max,
                                      p.wheel_acc_max)):
-            change = getattr(m, pos) - getattr(m0, pos)
-            if not abs(change) <= rate * dt + JUMP_SLACK:
-                return (f'{pos} moved {abs(change):.4g} in {dt:.4g} s: faster than this '
-                        f'vehicle can ({rate} per s)')
-            w0, w1 = getattr(m0, vel), getattr(m, vel)
-            if not abs(w1 - w0) <= acc * dt + JUMP_SLACK:
-                return (f'{vel} changed by {abs(w1 - w0):.4g} in {dt:.4g} s: beyond the '
-                        f'acceleration bound {acc}')
-            expected = 0.5 * (w0 + w1) * dt
-            if not abs(change - expected) <= 0.5 * acc * dt * dt + JUMP_SLACK:
-                return (f'{pos} moved {change:.6g} in {dt:.4g} s where its rates give '
-                        f'{expected:.6g}: not the motion of this vehicle')
+            reason = motion_reason(pos, getattr(m0, pos), getattr(m0, vel), getattr(m, pos),
+                                   getattr(m, vel), dt, rate, acc)
+            if reason is not None:
+                return reason
         return None
+
+
+def motion_reason(name: str, x0: float, w0: float, x1: float, w1: float, dt: float,
+                  rate_max: float, acc_max: float) -> str | None:
+    """Why a position ``x0 -> x1`` with rates ``w0 -> w1`` over ``dt`` s is not a motion with
+    ``|rate| <= rate_max`` and ``|acceleration| <= acc_max`` (None: it can be one)."""
+    change = x1 - x0
+    if not abs(change) <= rate_max * dt + JUMP_SLACK:
+        return (f'{name} moved {abs(change):.4g} in {dt:.4g} s: faster than this vehicle can '
+                f'({rate_max} per s)')
+    if not abs(w1 - w0) <= acc_max * dt + JUMP_SLACK:
+        return (f'the rate of {name} changed by {abs(w1 - w0):.4g} in {dt:.4g} s: beyond '
+                f'the acceleration bound {acc_max}')
+    expected = 0.5 * (w0 + w1) * dt
+    if not abs(change - expected) <= 0.5 * acc_max * dt * dt + JUMP_SLACK:
+        return (f'{name} moved {change:.6g} in {dt:.4g} s where its rates give '
+                f'{expected:.6g}: not a motion of this vehicle')
+    return None
+
+
+def angle_pairs(names: Sequence[str]) -> list[tuple[str, int, int]]:
+    """The (angle, rate) index pairs of a reference layout's field ``names`` (yaw and tilt)."""
+    return [(a, names.index(a), names.index(r))
+            for a, r in (('yaw_d', 'yaw_rate_d'), ('tilt_d', 'tilt_rate_d'))]
+
+
+class ReferenceMotionGate:
+    """The desired yaw and tilt of consecutive reference arrays must be a smooth motion.
+
+    A generator integrates its outputs (the shaper and the AGICT step explicitly), so between
+    two samples of one source ``yaw_d``/``tilt_d`` move by the mean of their rates times the
+    elapsed time, give or take ``acc_max dt^2 / 2``; a copy of the real sample with a shifted
+    angle is not. ``pairs`` are the (angle, rate) element indices of the array's layout.
+    """
+
+    def __init__(self, pairs: Sequence[tuple[str, int, int]],
+                 params: PlausibilityParams) -> None:
+        self.pairs = tuple(pairs)
+        self.params = params
+        self.last: tuple[int, Sequence[float]] | None = None
+
+    def check(self, t_ns: int, values: Sequence[float]) -> str | None:
+        if self.last is None:
+            return None
+        t0, v0 = self.last
+        dt = (t_ns - t0) * 1e-9
+        if dt <= 0.0:
+            return None
+        p = self.params
+        for name, i_pos, i_rate in self.pairs:
+            rate, acc = (p.tilt_rate_max, p.tilt_acc_max) if name.startswith('tilt') else \
+                (p.yaw_rate_max, p.yaw_acc_max)
+            reason = motion_reason(name, v0[i_pos], v0[i_rate], values[i_pos], values[i_rate],
+                                   dt, rate, acc)
+            if reason is not None:
+                return reason
+        return None
+
+    def commit(self, t_ns: int, values: Sequence[float]) -> None:
+        self.last = (t_ns, tuple(values))
 
 
 class JointStateGate:

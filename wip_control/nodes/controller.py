@@ -37,7 +37,12 @@ from std_srvs.srv import Trigger
 
 from wip_control.core.config import AdaptiveConfig, BaselineConfig
 from wip_control.core.counters import STALE_INPUTS
-from wip_control.core.gates import JointStateGate, reference_verdict
+from wip_control.core.gates import (
+    angle_pairs,
+    JointStateGate,
+    reference_verdict,
+    ReferenceMotionGate,
+)
 from wip_control.core.pairing import Arrival, Pair, StampPairer
 from wip_control.core.stack import (
     AdaptiveTorqueController,
@@ -101,6 +106,9 @@ class ControllerNode(StackNode):
             Float64MultiArray, self.ref_topic, self._on_ref, qos.STATE_QOS, raw=True))
         self.gate = JointStateGate(s_to_ns(self.cfg.plausibility.stamp_horizon),
                                    self.cfg.plausibility)
+        ref_layout = REFERENCE_MODEL_LAYOUT if adaptive else TILT_REFERENCE_LAYOUT
+        self.ref_motion = ReferenceMotionGate(angle_pairs(ref_layout.names),
+                                              self.cfg.plausibility)
         self.create_service(Trigger, '~/reset_fault', self._on_reset_fault)
         # The plant reports the end of its run on /diagnostics ('finished'): after that, no
         # state is expected and its absence is not a stale input.
@@ -170,9 +178,13 @@ class ControllerNode(StackNode):
         t_ns = codecs.stamp_ns_of(values)
         reason = reference_verdict(t_ns, values, self.pairer.answered_ns, self.pairer.latest_ns,
                                    self.cfg.plausibility)
+        if reason is None and t_ns != self.pairer.answered_ns:  # a repeat is the pairer's
+            reason = self.ref_motion.check(t_ns, values)
         if reason is not None:
             self.reject(self.ref_topic, reason)
             return
+        if t_ns != self.pairer.answered_ns:
+            self.ref_motion.commit(t_ns, values)
         pair = self.pairer.offer_reference(t_ns, values)
         if pair is not None:
             self._compute(pair)

@@ -102,8 +102,8 @@ class PlantNode(StackNode):
         self.clock_pub = self.create_publisher(Clock, CLOCK, qos.CLOCK_QOS)
         self.joint_pub = self.create_publisher(JointState, JOINT_STATES, qos.STATE_PUB_QOS)
         self.odom_pub = self.create_publisher(Odometry, ODOM, qos.STATE_PUB_QOS)
-        self.torque_sub = self.create_subscription(Float64MultiArray, WHEEL_TORQUE_CMD,
-                                                   self._on_torque, qos.STATE_QOS, raw=True)
+        self.torque_sub = self.single_source(self.create_subscription(
+            Float64MultiArray, WHEEL_TORQUE_CMD, self._on_torque, qos.STATE_QOS, raw=True))
         self.create_service(Trigger, '~/start', self._on_start)
         self.start_gate = StartGate(list(self.params.value('wait_for_nodes')),
                                     self.get_namespace(), time.monotonic() + cfg.start_timeout)

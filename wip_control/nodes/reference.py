@@ -18,7 +18,13 @@ from typing import Any
 from std_msgs.msg import Float64MultiArray
 
 from wip_control.core.config import ReferenceConfig
-from wip_control.core.gates import beyond_reference_max, Stamp, StampGate
+from wip_control.core.gates import (
+    angle_pairs,
+    beyond_reference_max,
+    ReferenceMotionGate,
+    Stamp,
+    StampGate,
+)
 from wip_control.core.pairing import AnswerCache, Arrival
 from wip_control.core.stack import reference_to_array, ReferenceGenerator, TrajectorySample
 from wip_control.ros import codecs, qos, spin
@@ -44,6 +50,8 @@ class ReferenceNode(StackNode):
         self.sub = self.single_source(self.create_subscription(
             Float64MultiArray, TILT_REFERENCE, self._on_traj, qos.STATE_QOS, raw=True))
         self.stamps = StampGate(s_to_ns(self.cfg.plausibility.stamp_horizon))
+        self.motion = ReferenceMotionGate(angle_pairs(TILT_REFERENCE_LAYOUT.names),
+                                          self.cfg.plausibility)
         self.answers: AnswerCache[bytes] = AnswerCache()
         self.get_logger().info(f'configuration:\n{self.params.describe()}')
 
@@ -64,11 +72,13 @@ class ReferenceNode(StackNode):
             self.reject(TILT_REFERENCE, f'stamp {ns_to_s(t_ns):.9f} s: {verdict.value} '
                         '(stamps advance; never a restart)')
             return
-        reason = beyond_reference_max(values, self.cfg.plausibility)
+        reason = beyond_reference_max(values, self.cfg.plausibility) or \
+            self.motion.check(t_ns, values)
         if reason is not None:
             self.reject(TILT_REFERENCE, reason)
             return
         self.stamps.commit(t_ns)
+        self.motion.commit(t_ns, values)
         sample = TrajectorySample(*values)
         data = self._out.encode(reference_to_array(sample.stamp, self.core.step(sample)))
         self.pub.publish(data)
