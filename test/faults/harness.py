@@ -488,7 +488,8 @@ def run_kill(config: str, node: str, directory: Path, env: dict[str, str]) -> Re
         g.killed.add(node)
         time.sleep(KILL_WATCH)  # the fault's aftermath is observed for this long
         nodes = [fqn(n) for n in NODES if n != node]
-        res, recs = g.ask({'action': 'observe', 'nodes': nodes, 'settle': 0.0})
+        # fresh diagnostics of every node (up to 1.5 s): a loaded machine delays them
+        res, recs = g.ask({'action': 'observe', 'nodes': nodes, 'settle': 1.5})
     except (RuntimeError, TimeoutError) as exc:
         g.close()
         return judge(name, config, [f'harness: {exc}'], [], None, None, None)
