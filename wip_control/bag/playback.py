@@ -241,4 +241,7 @@ def build_parser(description: str = "publish a bag's stored bytes with the recor
                         help='timeout of --wait-for-subscribers and of the final ack wait')
     parser.add_argument('--progress-period', type=float, default=1.0, metavar='S',
                         help='seconds between progress lines (0: none)')
+    parser.add_argument('--skip-corrupt', action='store_true',
+                        help='play a bag with CRC mismatches, leaving its bad chunks out (a '
+                             'warning names each); without it such a bag is an error')
     return parser

@@ -7,6 +7,13 @@ stack's ``std_msgs/Float64MultiArray`` topics into ``{label: numpy array}`` usin
 messages carry in ``layout.dim`` (see :mod:`wip_control.wire.layouts`); it walks the bytes with
 :mod:`wip_control.wire.cdr` (a repeated header costs one comparison) and views the data with
 NumPy (about 1.6x the generic decoder; reading the MCAP records dominates).
+
+Integrity: opening a bag checks every chunk's ``uncompressed_crc`` (and that the chunk parses),
+the summary CRC in the footer and, when the writer stored one, the data-section CRC in the
+``DataEnd`` record (:func:`check_crcs`). Any mismatch raises :class:`BagCorruptError` naming the
+chunk's byte offset, its log-time range and what it holds. With ``skip_corrupt=True`` the bag
+opens anyway: the bad chunks are left out of every iteration and listed in
+:attr:`BagReader.corruption` for the caller to warn about.
 """
 
 from __future__ import annotations
@@ -17,10 +24,14 @@ import os
 from pathlib import Path
 import struct
 from typing import Any, IO, NamedTuple, Self
+import zlib
 
+from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
+from mcap.opcode import Opcode
 from mcap.reader import make_reader, McapReader
-from mcap.records import Channel, Schema
+from mcap.records import Channel, Chunk, ChunkIndex, Schema
+from mcap.stream_reader import breakup_chunk
 from mcap.summary import Summary
 from mcap_ros2.decoder import DecoderFactory
 import numpy as np
@@ -37,6 +48,156 @@ from .metadata import (
 
 FLOAT64_MULTIARRAY = 'std_msgs/msg/Float64MultiArray'
 MAGIC = b'\x89MCAP0\r\n'
+_FOOTER = struct.Struct('<BQQQI')  # opcode, length, summary_start, summary_offset_start, crc
+_DATA_END = struct.Struct('<BQI')  # opcode, length, data_section_crc
+_RECORD_HEAD = struct.Struct('<BQ')
+_INDEX_HEAD = struct.Struct('<BQHI')  # message index: opcode, length, channel id, bytes
+_BLOCK = 1 << 20  # bytes read at a time for the data-section CRC
+
+
+class BagCorruptError(BagError):
+    """A bag's bytes do not match its CRCs (a flipped bit on disk or in transfer).
+
+    ``problems`` lists each :class:`Corruption`; the message names every one.
+    """
+
+    def __init__(self, path: Path, problems: list[Corruption]) -> None:
+        self.problems = problems
+        listed = '; '.join(str(p) for p in problems)
+        super().__init__(f'{path}: corrupt: {listed} (pass --skip-corrupt to read the rest; '
+                         f'wip-bag recover --force drops the bad chunks)')
+
+
+@dataclass(frozen=True)
+class Corruption:
+    """One CRC mismatch: where (byte offset), what holds it, and what is lost with it."""
+
+    where: str  # 'chunk', 'summary' or 'data section'
+    offset: int  # byte offset of the record in the file
+    detail: str
+    start_ns: int = 0  # log-time range of a chunk
+    end_ns: int = 0
+    messages: tuple[tuple[str, int], ...] = ()  # (topic, messages) of a chunk, from its index
+
+    @property
+    def message_count(self) -> int:
+        """Messages in the bad chunk (from its message index)."""
+        return sum(n for _, n in self.messages)
+
+    def __str__(self) -> str:
+        if self.where != 'chunk':
+            return f'{self.where} at offset {self.offset}: {self.detail}'
+        topics = ', '.join(f'{t} {n}' for t, n in self.messages)
+        return (f'chunk at offset {self.offset} (log time {self.start_ns / 1e9:.3f}..'
+                f'{self.end_ns / 1e9:.3f} s, {self.message_count} messages: {topics}): '
+                f'{self.detail}')
+
+
+def _index_counts(stream: IO[bytes], index: ChunkIndex,
+                  channels: dict[int, Channel]) -> tuple[tuple[str, int], ...]:
+    counts = []
+    for channel_id, offset in sorted(index.message_index_offsets.items()):
+        stream.seek(offset)
+        head = stream.read(_INDEX_HEAD.size)
+        if len(head) < _INDEX_HEAD.size:
+            continue
+        opcode, _length, cid, size = _INDEX_HEAD.unpack(head)
+        if opcode != Opcode.MESSAGE_INDEX or cid != channel_id:
+            continue
+        channel = channels.get(channel_id)
+        counts.append((channel.topic if channel else f'channel {channel_id}', size // 16))
+    return tuple(counts)
+
+
+def _check_chunk(stream: IO[bytes], index: ChunkIndex) -> str:
+    """'' if the chunk at ``index`` parses and its records match its CRC, else the problem."""
+    stream.seek(index.chunk_start_offset)
+    head = stream.read(_RECORD_HEAD.size)
+    if len(head) < _RECORD_HEAD.size:
+        return 'chunk record beyond the end of the file'
+    opcode, length = _RECORD_HEAD.unpack(head)
+    if opcode != Opcode.CHUNK:
+        return f'expected a chunk record, found opcode {opcode:#04x}'
+    try:
+        chunk = Chunk.read(ReadDataStream(stream))
+        if chunk.uncompressed_crc == 0:
+            return ''  # written without CRC: nothing to check against
+        data = chunk.data
+        if not chunk.compression:
+            computed = zlib.crc32(data)
+            if computed != chunk.uncompressed_crc:
+                return (f'chunk CRC mismatch (stored {chunk.uncompressed_crc:#010x}, computed '
+                        f'{computed:#010x})')
+        breakup_chunk(chunk, validate_crc=True)
+    except (McapError, struct.error, ValueError, EOFError, UnicodeDecodeError) as exc:
+        return f'unreadable chunk: {exc}'
+    return ''
+
+
+def _crc_of_range(stream: IO[bytes], start: int, end: int) -> int:
+    stream.seek(start)
+    crc, left = 0, end - start
+    while left > 0:
+        block = stream.read(min(_BLOCK, left))
+        if not block:
+            break
+        crc = zlib.crc32(block, crc)
+        left -= len(block)
+    return crc
+
+
+def check_crcs(stream: IO[bytes], summary: Summary) -> list[Corruption]:
+    """Every CRC of a closed MCAP file that can be checked, and what does not match.
+
+    Checks each chunk of the summary's chunk index (it must parse and match its
+    ``uncompressed_crc``), the footer's summary CRC, and the ``DataEnd`` data-section CRC when
+    the writer stored one (non-zero). A data-section mismatch with every chunk sound lies in a
+    record outside the chunks (message index, schema, channel, metadata).
+
+    Parameters
+    ----------
+    stream
+        The MCAP file, opened binary and seekable.
+    summary
+        Its summary (from the mcap reader).
+
+    Returns
+    -------
+    list of Corruption
+        Empty for a sound file.
+    """
+    problems: list[Corruption] = []
+    for index in summary.chunk_indexes:
+        detail = _check_chunk(stream, index)
+        if detail:
+            problems.append(Corruption(
+                'chunk', index.chunk_start_offset, detail, index.message_start_time,
+                index.message_end_time, _index_counts(stream, index, summary.channels)))
+    size = stream.seek(0, os.SEEK_END)
+    footer_at = size - len(MAGIC) - _FOOTER.size
+    stream.seek(footer_at)
+    opcode, _length, summary_start, _offsets, summary_crc = _FOOTER.unpack(
+        stream.read(_FOOTER.size))
+    if opcode != Opcode.FOOTER:
+        return problems + [Corruption('footer', footer_at, 'no footer record')]
+    if summary_crc and summary_start:
+        computed = _crc_of_range(stream, summary_start, size - len(MAGIC) - 4)
+        if computed != summary_crc:
+            problems.append(Corruption('summary', summary_start, (
+                f'summary CRC mismatch (stored {summary_crc:#010x}, computed {computed:#010x}); '
+                f'rebuild it with wip-bag recover --force')))
+    data_end_at = (summary_start or footer_at) - _DATA_END.size
+    if data_end_at > 0:
+        stream.seek(data_end_at)
+        opcode, _length, data_crc = _DATA_END.unpack(stream.read(_DATA_END.size))
+        if opcode == Opcode.DATA_END and data_crc:
+            computed = _crc_of_range(stream, 0, data_end_at)
+            if computed != data_crc and not any(p.where == 'chunk' for p in problems):
+                problems.append(Corruption('data section', 0, (
+                    f'data-section CRC mismatch (stored {data_crc:#010x}, computed '
+                    f'{computed:#010x}) outside the chunks (a message index, schema, channel '
+                    f'or metadata record)')))
+    return problems
 
 
 class RawMessage(NamedTuple):
@@ -106,15 +267,20 @@ class BagReader:
     ----------
     path
         Bag directory or ``.mcap`` file.
+    skip_corrupt
+        Open a bag with CRC mismatches anyway: leave its bad chunks out and list every
+        mismatch in :attr:`corruption` (default: raise :class:`BagCorruptError`).
 
     Raises
     ------
     BagError
         If the bag is missing or unreadable, or its MCAP file has no summary (the recorder did
         not close it: run ``wip-bag recover``).
+    BagCorruptError
+        If a CRC does not match (see :func:`check_crcs`) and ``skip_corrupt`` is not set.
     """
 
-    def __init__(self, path: str | os.PathLike[str]) -> None:
+    def __init__(self, path: str | os.PathLike[str], *, skip_corrupt: bool = False) -> None:
         self.path = Path(path)
         self.mcap_path, meta_path = find_mcap(self.path)
         self.metadata: BagMetadata | None = (BagMetadata.load(meta_path)
@@ -144,6 +310,20 @@ class BagReader:
             self._file.close()
             raise BagError(f'{self.mcap_path}: no MCAP summary, the bag was not closed cleanly '
                            f'(recorder killed?); run: wip-bag recover {self.path}')
+        try:
+            problems = check_crcs(self._file, summary)
+        except (struct.error, OSError) as exc:
+            self._file.close()
+            raise BagError(f'{self.mcap_path}: not a readable MCAP file: {exc!r}') from None
+        if problems and not skip_corrupt:
+            self._file.close()
+            raise BagCorruptError(self.mcap_path, problems)
+        bad = {p.offset for p in problems if p.where == 'chunk'}
+        # The mcap reader iterates the chunks of this (cached) summary: drop the bad ones.
+        summary.chunk_indexes[:] = [c for c in summary.chunk_indexes
+                                    if c.chunk_start_offset not in bad]
+        #: CRC mismatches found (and skipped) when opened with ``skip_corrupt``.
+        self.corruption: list[Corruption] = problems
         self.profile = header.profile
         self.library = header.library
         self._summary: Summary = summary
@@ -165,6 +345,14 @@ class BagReader:
                 serialization_format=channel.message_encoding,
             )
         return topics
+
+    def corruption_lines(self) -> list[str]:
+        """What was skipped as corrupt, one line each (empty for a sound bag)."""
+        if not self.corruption:
+            return []
+        skipped = sum(p.message_count for p in self.corruption)
+        return [f'Corrupt (skipped): {len(self.corruption)} problem(s), {skipped} messages in '
+                f'skipped chunks'] + [f'  {p}' for p in self.corruption]
 
     # -- summary -----------------------------------------------------------------------------
     @property

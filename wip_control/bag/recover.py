@@ -8,6 +8,8 @@ complete and valid (chunk CRCs checked), salvages the complete messages at the s
 truncated *uncompressed* chunk, and measures what is lost. :func:`recover_bag` writes them to a
 new MCAP file with a fresh summary (same times, sequence numbers, schemas and channel metadata)
 and a new ``metadata.yaml``; the original file is kept as ``<file>.bak`` unless told otherwise.
+With ``out`` it writes the rebuilt bag to another directory instead and leaves the original
+untouched: the way out when the bag's own disk is full (a recorder stopped by ``ENOSPC``).
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ from mcap.records import Channel, Chunk, Header, Message, Metadata, Schema
 
 from .metadata import BagError, BagMetadata, METADATA_FILE
 from .reader import find_mcap
-from .writer import BagWriter, ROSBAG2_METADATA_RECORD
+from .writer import BagWriteError, BagWriter, ROSBAG2_METADATA_RECORD
 
 MAGIC = b'\x89MCAP0\r\n'
 _RECORD_HEAD = struct.Struct('<BQ')  # opcode, body length
@@ -286,6 +288,7 @@ class RecoveryReport:
     bad_chunks: list[str]
     orphan_messages: int
     backup: Path | None
+    output: Path | None = None  # the rebuilt bag when written elsewhere (``out``)
 
     def lines(self) -> list[str]:
         """Human-readable summary, one fact per line."""
@@ -310,11 +313,13 @@ class RecoveryReport:
             out.append(f'dropped:        {self.orphan_messages} messages of unknown channels')
         if self.backup is not None:
             out.append(f'original kept:  {self.backup}')
+        if self.output is not None:
+            out.append(f'rebuilt bag:    {self.output} (original left untouched)')
         return out
 
 
 def recover_bag(bag: str | os.PathLike[str], *, backup: bool = True,
-                force: bool = False) -> RecoveryReport:
+                force: bool = False, out: str | os.PathLike[str] | None = None) -> RecoveryReport:
     """Rebuild a bag whose MCAP file lacks its summary (or whose metadata.yaml is missing).
 
     Parameters
@@ -322,14 +327,23 @@ def recover_bag(bag: str | os.PathLike[str], *, backup: bool = True,
     bag
         Bag directory.
     backup
-        Keep the original MCAP file as ``<file>.bak``.
+        Keep the original MCAP file as ``<file>.bak`` (in-place recovery only).
     force
         Rewrite even a bag that was closed cleanly.
+    out
+        Write the rebuilt bag to this new directory (must not exist, or be empty) and leave
+        ``bag`` untouched, e.g. on another disk when the bag's own disk is full.
 
     Returns
     -------
     RecoveryReport
         Exactly what was kept and lost.
+
+    Raises
+    ------
+    BagError
+        For a missing or unreadable bag, or when the rebuilt bag cannot be written (the message
+        names the errno, e.g. ``ENOSPC``, and suggests ``--out``); a partial output is removed.
     """
     bag_dir = Path(bag)
     if not bag_dir.is_dir():
@@ -345,7 +359,7 @@ def recover_bag(bag: str | os.PathLike[str], *, backup: bool = True,
         kept_bytes=scan.valid_until, lost_bytes=scan.lost_bytes, tail=scan.tail,
         salvaged_from_partial_chunk=scan.salvaged_from_partial_chunk,
         bad_chunks=list(scan.bad_chunks), orphan_messages=scan.orphan_messages, backup=None)
-    if scan.closed and meta_path is not None and not force and not scan.bad_chunks:
+    if scan.closed and meta_path is not None and not force and not scan.bad_chunks and out is None:
         return report
     if scan.header is None:
         raise BagError(f'{mcap_path}: no MCAP header record; nothing can be recovered')
@@ -357,10 +371,44 @@ def recover_bag(bag: str | os.PathLike[str], *, backup: bool = True,
     if not scan.closed:
         custom['wip_control.recovery_lost_tail'] = scan.tail or 'none'
 
-    work = bag_dir.parent / f'.{bag_dir.name}.recovering'
-    if work.exists():
+    target = Path(out) if out is not None else None
+    if target is not None and target.resolve() == bag_dir.resolve():
+        raise BagError(f'--out {target} is the bag itself; omit --out to recover in place')
+    work = target if target is not None else bag_dir.parent / f'.{bag_dir.name}.recovering'
+    if target is None and work.exists():
         shutil.rmtree(work)
-    writer = BagWriter(work, custom_data=custom, mcap_name=mcap_path.name)
+    try:
+        _rewrite(work, custom, records, scan, mcap_path,
+                 mcap_name=None if target is not None else mcap_path.name)
+    except BagWriteError as exc:
+        hint = (' (the disk is full: recover to another disk with --out DIR)'
+                if exc.disk_full and target is None else '')
+        raise BagError(f'cannot write the rebuilt bag: {exc}{hint}; {bag_dir} is unchanged') \
+            from None
+    backup_path: Path | None = None
+    if target is None:
+        if backup:
+            backup_path = mcap_path.with_name(mcap_path.name + '.bak')
+            os.replace(mcap_path, backup_path)
+        os.replace(work / mcap_path.name, mcap_path)
+        os.replace(work / METADATA_FILE, bag_dir / METADATA_FILE)
+        shutil.rmtree(work)
+        BagMetadata.load(bag_dir / METADATA_FILE)  # what we wrote must parse
+    else:
+        BagMetadata.load(target / METADATA_FILE)
+        report.output = target
+    report.rewritten = True
+    report.backup = backup_path
+    return report
+
+
+def _rewrite(work: Path, custom: dict[str, str], records: list[Record], scan: ScanResult,
+             mcap_path: Path, *, mcap_name: str | None) -> None:
+    """Write the kept records as a new closed bag in ``work`` (removed again on failure)."""
+    try:
+        writer = BagWriter(work, custom_data=custom, mcap_name=mcap_name, exist_ok=True)
+    except OSError as exc:
+        raise BagWriteError(work, exc, 'creating the rebuilt bag') from None
     try:
         channel_map: dict[int, int] = {}
         for record in records:
@@ -381,16 +429,5 @@ def recover_bag(bag: str | os.PathLike[str], *, backup: bool = True,
                 writer.add_metadata(record.name, record.metadata)
         writer.close()
     except BaseException:
-        writer.abandon()
+        shutil.rmtree(work, ignore_errors=True)
         raise
-    backup_path: Path | None = None
-    if backup:
-        backup_path = mcap_path.with_name(mcap_path.name + '.bak')
-        os.replace(mcap_path, backup_path)
-    os.replace(work / mcap_path.name, mcap_path)
-    os.replace(work / METADATA_FILE, bag_dir / METADATA_FILE)
-    shutil.rmtree(work)
-    BagMetadata.load(bag_dir / METADATA_FILE)  # what we wrote must parse
-    report.rewritten = True
-    report.backup = backup_path
-    return report

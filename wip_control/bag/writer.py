@@ -13,17 +13,29 @@ Crash safety: messages are grouped in uncompressed chunks that :meth:`BagWriter.
 and hands to the OS (``mcap.Writer.flush``). Call it on a short timer: after a SIGKILL every
 chunk flushed before it is on disk (page cache survives the process) and ``wip-bag recover``
 rebuilds the summary. A chunk also closes by itself once it exceeds ``chunk_size``.
+
+The MCAP file is written unbuffered (:class:`_BagFile`: every record group the ``mcap`` writer
+emits goes to the OS in one ``os.write`` loop), so after :meth:`BagWriter.flush` nothing sits
+in a Python buffer, and the writer knows the offset of the last complete record group.
+
+Write failures (disk full, I/O error): the first ``OSError`` while writing turns into a
+:class:`BagWriteError` (a :class:`BagError` naming the errno, e.g. ``ENOSPC``, and the file).
+The writer then cuts the file back to the end of the last complete record group (which frees
+the partial bytes), closes it and refuses further writes: the file is left like the file of a
+killed recorder, every chunk flushed before the failure intact, and ``wip-bag recover BAG --out
+DIR`` rebuilds it on another disk. :meth:`BagWriter.durable_counts` says what is on disk.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+import errno as errno_names
 from importlib.metadata import PackageNotFoundError, version
 import os
 from pathlib import Path
 import shutil
-from typing import IO, Self
+from typing import cast, IO, Self
 
 from mcap.writer import CompressionType, IndexType, Writer
 
@@ -45,6 +57,78 @@ PROFILE = 'ros2'
 SCHEMA_ENCODING = 'ros2msg'
 ROSBAG2_METADATA_RECORD = 'rosbag2'
 DEFAULT_CHUNK_SIZE = 4 * 1024 * 1024  # bytes; normally the flush timer closes chunks first
+_write_fd = os.write  # the one call that writes bag bytes (tests substitute a failing one)
+
+
+class BagWriteError(BagError):
+    """Writing a bag failed (``OSError`` underneath); the bag is left recoverable.
+
+    Attributes
+    ----------
+    errno : int or None
+        The ``OSError`` errno (``errno.ENOSPC`` for a full disk).
+    path : pathlib.Path
+        The file being written.
+    """
+
+    def __init__(self, path: Path, exc: OSError, what: str) -> None:
+        self.errno = exc.errno
+        self.path = path
+        name = errno_names.errorcode.get(exc.errno or 0, 'EIO')
+        reason = exc.strerror or str(exc)
+        super().__init__(f'{what} failed: {reason} ({name}) writing {path}')
+
+    @property
+    def disk_full(self) -> bool:
+        """Whether the device was full (``ENOSPC``, or ``EDQUOT``: quota exceeded)."""
+        return self.errno in (errno_names.ENOSPC, errno_names.EDQUOT)
+
+
+class _BagFile:
+    """Unbuffered binary file for the ``mcap`` writer that tracks record-group boundaries.
+
+    ``write`` hands the bytes to the OS at once (retrying short writes); :attr:`good` is the
+    offset after the last ``write`` that completed, i.e. the end of a complete record group,
+    where :meth:`cut` truncates the file after a failure.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        self.position = 0
+        self.good = 0
+
+    def write(self, data: bytes | bytearray | memoryview) -> int:
+        view = memoryview(data).cast('B')
+        done = 0
+        while done < len(view):
+            n = _write_fd(self.fd, view[done:])
+            done += n
+            self.position += n
+        self.good = self.position
+        return done
+
+    def tell(self) -> int:
+        return self.position
+
+    def flush(self) -> None:  # nothing is buffered here
+        return None
+
+    def fileno(self) -> int:
+        return self.fd
+
+    def cut(self) -> None:
+        """Truncate to the last complete record group (best effort: frees the partial bytes)."""
+        try:
+            os.ftruncate(self.fd, self.good)
+        except OSError:
+            pass
+        self.position = self.good
+
+    def close(self) -> None:
+        if self.fd >= 0:
+            fd, self.fd = self.fd, -1
+            os.close(fd)
 
 
 def package_version() -> str:
@@ -116,12 +200,23 @@ class BagWriter:
         self.custom_data: dict[str, str] = dict(custom_data or {})
         self.mcap_name = mcap_name or mcap_file_name(self.path)
         self.mcap_path = self.path / self.mcap_name
-        self._stream: IO[bytes] = open(self.mcap_path, 'xb')  # noqa: SIM115 - closed in close()
-        self._mcap = Writer(self._stream, chunk_size=chunk_size,
+        try:
+            self._stream = _BagFile(self.mcap_path)
+        except FileExistsError:
+            raise BagError(f'{self.mcap_path} already exists') from None
+        except OSError as exc:
+            raise BagWriteError(self.mcap_path, exc, 'creating the bag') from None
+        # Chunk CRCs and the data-section CRC: readers detect a corrupted byte (wip-bag info).
+        self._mcap = Writer(cast(IO[bytes], self._stream), chunk_size=chunk_size,
                             compression=CompressionType.NONE, index_types=IndexType.ALL,
                             repeat_channels=True, repeat_schemas=True, use_chunking=True,
-                            use_statistics=True, use_summary_offsets=True, enable_crcs=True)
-        self._mcap.start(profile=PROFILE, library=library_string())
+                            use_statistics=True, use_summary_offsets=True, enable_crcs=True,
+                            enable_data_crcs=True)
+        self.failed: BagWriteError | None = None
+        self._durable: dict[int, int] = {}
+        self.closed = False
+        self._guard('starting the bag', lambda: self._mcap.start(profile=PROFILE,
+                                                                  library=library_string()))
         self._schemas: dict[str, int] = {}
         self._topics: dict[str, _Topic] = {}
         self._by_channel: dict[int, _Topic] = {}
@@ -129,7 +224,23 @@ class BagWriter:
         self._start_ns: int | None = None
         self._end_ns: int | None = None
         self._metadata: BagMetadata | None = None
-        self.closed = False
+
+    def _guard(self, what: str, action: Callable[[], object]) -> None:
+        """Run a write; an ``OSError`` fails the writer (see the module docstring)."""
+        if self.failed is not None:
+            raise self.failed
+        try:
+            action()
+        except OSError as exc:
+            self._fail(BagWriteError(self.mcap_path, exc, what))
+            raise self.failed from None  # type: ignore[misc]
+
+    def _fail(self, error: BagWriteError) -> None:
+        self.failed = error
+        self._stream.cut()
+        self._stream.close()
+        self.closed = True
+        self._counts = {}
 
     # -- topics and records ----------------------------------------------------------------
     def add_topic(self, name: str, msg_type: str, *,
@@ -206,12 +317,18 @@ class BagWriter:
         """
         counts = self._counts
         if channel_id not in counts:
+            if self.failed is not None:
+                raise self.failed
             raise BagError(f'unknown channel id {channel_id}' if not self.closed
                            else f'bag {self.path} is closed')
         if log_time_ns < 0 or publish_time_ns < 0:
             raise BagError(f'negative timestamp (log {log_time_ns}, publish {publish_time_ns})')
-        self._mcap.add_message(channel_id, log_time_ns, data, publish_time_ns,
-                               sequence & 0xFFFFFFFF)
+        try:  # writes only when a chunk outgrows chunk_size
+            self._mcap.add_message(channel_id, log_time_ns, data, publish_time_ns,
+                                   sequence & 0xFFFFFFFF)
+        except OSError as exc:
+            self._fail(BagWriteError(self.mcap_path, exc, 'writing a chunk'))
+            raise self.failed from None  # type: ignore[misc]
         counts[channel_id] += 1
         if self._start_ns is None or log_time_ns < self._start_ns:
             self._start_ns = log_time_ns
@@ -223,13 +340,20 @@ class BagWriter:
         self._check_open()
         for key, value in data.items():
             _check_str(key, value, f'metadata record {name!r}')
-        self._mcap.add_metadata(name, dict(data))
-        self._stream.flush()
+        self._guard(f'writing metadata record {name!r}',
+                    lambda: self._mcap.add_metadata(name, dict(data)))
 
     def flush(self) -> None:
-        """Close the current chunk and hand everything written so far to the OS."""
+        """Close the current chunk and hand everything written so far to the OS.
+
+        Raises
+        ------
+        BagWriteError
+            If the OS refuses the bytes (disk full...): the writer is failed and closed.
+        """
         self._check_open()
-        self._mcap.flush()
+        self._guard('flushing a chunk', self._mcap.flush)
+        self._durable = dict(self._counts)
 
     # -- state -------------------------------------------------------------------------------
     @property
@@ -240,6 +364,13 @@ class BagWriter:
     def counts(self) -> dict[str, int]:
         """Messages written so far per topic."""
         return {t.name: self._counts[t.channel_id] for t in self._topics.values()}
+
+    def durable_counts(self) -> dict[str, int]:
+        """Messages per topic handed to the OS by the last successful :meth:`flush` (what a
+        killed process or a failed write leaves on disk; all of them once closed)."""
+        if self._metadata is not None:
+            return {t.name: t.message_count for t in self._metadata.topics}
+        return {t.name: self._durable.get(t.channel_id, 0) for t in self._topics.values()}
 
     def topic_records(self) -> list[TopicRecord]:
         """Topics with their counts, in creation order (the metadata.yaml entries)."""
@@ -262,19 +393,26 @@ class BagWriter:
         if self.closed:
             assert self._metadata is not None
             return self._metadata
+        if self.failed is not None:
+            raise self.failed
         meta = self.metadata()
-        try:
+
+        def finish() -> None:
             self._mcap.add_metadata(ROSBAG2_METADATA_RECORD,
                                     {'serialized_metadata': meta.dumps_info()})
             self._mcap.finish()
-            self._stream.flush()
             os.fsync(self._stream.fileno())
-        finally:
-            self._stream.close()
-            self.closed = True
-            self._metadata = meta
-            self._counts = {}
-        meta.save(self.path)
+
+        self._guard('closing the bag', finish)
+        self._stream.close()
+        self.closed = True
+        self._metadata = meta
+        self._counts = {}
+        try:
+            meta.save(self.path)
+        except OSError as exc:
+            self.failed = BagWriteError(self.path / METADATA_FILE, exc, 'writing metadata.yaml')
+            raise self.failed from None
         return meta
 
     def abandon(self) -> None:
@@ -286,6 +424,8 @@ class BagWriter:
         shutil.rmtree(self.path)
 
     def _check_open(self) -> None:
+        if self.failed is not None:
+            raise self.failed
         if self.closed:
             raise BagError(f'bag {self.path} is closed')
 
@@ -305,5 +445,6 @@ def _check_str(key: object, value: object, where: str) -> None:
         raise BagError(f'{where}: keys and values must be str, got {key!r}: {value!r}')
 
 
-__all__ = ['METADATA_FILE', 'PROFILE', 'SCHEMA_ENCODING', 'BagWriter', 'library_string',
+__all__ = ['METADATA_FILE', 'PROFILE', 'SCHEMA_ENCODING', 'BagWriteError', 'BagWriter',
+           'library_string',
            'package_version']

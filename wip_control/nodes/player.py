@@ -180,7 +180,9 @@ def main(args: Sequence[str] | None = None) -> int:
     node = None
     reader = None
     try:
-        reader = BagReader(options.bag)
+        reader = BagReader(options.bag, skip_corrupt=options.skip_corrupt)
+        for problem in reader.corruption:
+            print(f'wip-play: warning: skipped {problem}', file=sys.stderr, flush=True)
         node = PlayerNode(reader, topics=options.topics, qos_depth=options.qos_depth,
                           clock=options.clock)
         if options.wait_for_subscribers > 0:

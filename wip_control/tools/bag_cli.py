@@ -1,8 +1,11 @@
 """``wip-bag``: inspect and salvage bags without ROS.
 
-- ``wip-bag info BAG``: topics, types, counts, duration, start and end (like ``ros2 bag info``).
-- ``wip-bag recover BAG``: rebuild a bag whose recorder was killed (see :mod:`.recover`) and
-  report exactly what was kept and lost.
+- ``wip-bag info BAG [--skip-corrupt]``: topics, types, counts, duration, start and end (like
+  ``ros2 bag info``), after checking every chunk CRC and the summary and data-section CRCs; a
+  corrupt chunk is an error naming its offset, or with ``--skip-corrupt`` a warning.
+- ``wip-bag recover BAG [--out DIR]``: rebuild a bag whose recorder was killed or stopped by a
+  full disk (see :mod:`.recover`) and report exactly what was kept and lost; ``--out`` writes
+  the rebuilt bag elsewhere (another disk) and leaves BAG untouched.
 
 Exit status: 0 on success, 1 for a missing/corrupt bag (message on stderr), 2 for bad usage.
 """
@@ -11,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Sequence
+from pathlib import Path
 import sys
 import time
 
@@ -72,16 +76,20 @@ def info_lines(reader: BagReader) -> list[str]:
 
 
 def _info(args: argparse.Namespace) -> int:
-    with BagReader(args.bag) as reader:
-        print('\n'.join(info_lines(reader)))
+    with BagReader(args.bag, skip_corrupt=args.skip_corrupt) as reader:
+        lines = info_lines(reader)
+        for problem in reader.corruption:
+            print(f'wip-bag: warning: skipped {problem}', file=sys.stderr)
+        print('\n'.join(lines + reader.corruption_lines()))
     return 0
 
 
 def _recover(args: argparse.Namespace) -> int:
-    report = recover_bag(args.bag, backup=not args.no_backup, force=args.force)
+    report = recover_bag(args.bag, backup=not args.no_backup, force=args.force, out=args.out)
     print('\n'.join(report.lines()))
-    if report.rewritten:
-        with BagReader(args.bag) as reader:  # the rebuilt bag must open
+    if report.rewritten or report.output is not None:
+        rebuilt = report.output if report.output is not None else args.bag
+        with BagReader(rebuilt) as reader:  # the rebuilt bag must open
             if reader.message_count != report.messages_kept:
                 raise BagError(f'rebuilt bag has {reader.message_count} messages, expected '
                                f'{report.messages_kept}')
@@ -94,6 +102,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest='command', required=True)
     info = sub.add_parser('info', help='print topics, types, counts and times of a bag')
     info.add_argument('bag', help='bag directory (or .mcap file)')
+    info.add_argument('--skip-corrupt', action='store_true',
+                      help='report chunks whose CRC does not match as warnings, not an error')
     info.set_defaults(func=_info)
     recover = sub.add_parser('recover', help='rebuild a bag whose recorder was killed')
     recover.add_argument('bag', help='bag directory')
@@ -101,6 +111,9 @@ def build_parser() -> argparse.ArgumentParser:
                          help='delete the original MCAP file instead of keeping <file>.bak')
     recover.add_argument('--force', action='store_true',
                          help='rewrite even a bag that was closed cleanly')
+    recover.add_argument('--out', type=Path, default=None, metavar='DIR',
+                         help='write the rebuilt bag to this new directory (e.g. on another '
+                              "disk when the bag's disk is full); BAG is left untouched")
     recover.set_defaults(func=_recover)
     return parser
 

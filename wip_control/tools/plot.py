@@ -83,10 +83,16 @@ def _stamp_ns(msg: Any) -> int:
     return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
-def bag_steps(path: str | Path, config: str | Path | None = None
-              ) -> tuple[RunSteps, StackConfig]:
-    """Per-step data of one recorded run (:mod:`wip_control.wire.signals`) and its config."""
-    with BagReader(path) as reader:
+def bag_steps(path: str | Path, config: str | Path | None = None, *,
+              skip_corrupt: bool = False) -> tuple[RunSteps, StackConfig]:
+    """Per-step data of one recorded run (:mod:`wip_control.wire.signals`) and its config.
+
+    A bag with CRC mismatches is an error (:class:`~wip_control.bag.reader.BagCorruptError`)
+    unless ``skip_corrupt``: then its bad chunks are left out with a warning on stderr.
+    """
+    with BagReader(path, skip_corrupt=skip_corrupt) as reader:
+        for problem in reader.corruption:
+            print(f'wip-plot: warning: {path}: skipped {problem}', file=sys.stderr, flush=True)
         cfg = run_config(reader, config)
         ns = _namespace(reader)
         geometry = cfg.trajectory_generator.geometry  # what the controllers reconstruct with
@@ -113,11 +119,11 @@ def bag_steps(path: str | Path, config: str | Path | None = None
     return steps, cfg
 
 
-def bag_signals(path: str | Path, config: str | Path | None = None
-                ) -> tuple[dict[str, np.ndarray], bool, StackConfig]:
+def bag_signals(path: str | Path, config: str | Path | None = None, *,
+                skip_corrupt: bool = False) -> tuple[dict[str, np.ndarray], bool, StackConfig]:
     """Signals of one recorded run (:data:`~wip_control.core.signals.SIGNALS`), whether it
     fell, and its config."""
-    steps, cfg = bag_steps(path, config)
+    steps, cfg = bag_steps(path, config, skip_corrupt=skip_corrupt)
     signals = steps.signals
     fell = bool(np.any(np.abs(signals['tilt']) > cfg.plant.sim.fall_tilt))
     return signals, fell, cfg
@@ -131,6 +137,9 @@ def main(argv: list[str] | None = None) -> int:
                     help='legend names, one per bag (default: the bag directory names)')
     ap.add_argument('--config', default=None,
                     help='parameters YAML for bags that store none')
+    ap.add_argument('--skip-corrupt', action='store_true',
+                    help='plot bags with CRC mismatches, leaving their bad chunks out (a warning '
+                         'names each); without it such a bag is an error')
     args = ap.parse_args(argv)
     names = args.names or [b.name for b in args.bags]
     if len(names) != len(args.bags):
@@ -141,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
     metrics: dict[str, dict[str, Any]] = {}
     try:
         for name, bag in zip(names, args.bags):
-            signals, fell, _ = bag_signals(bag, args.config)
+            signals, fell, _ = bag_signals(bag, args.config, skip_corrupt=args.skip_corrupt)
             runs[name] = signals
             metrics[name] = compute_metrics(signals, fell)
     except (BagError, ConfigError) as exc:
