@@ -10,7 +10,8 @@ publishes in ``/diagnostics``, writes to its ready file and prints at exit.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from bisect import bisect_right
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 import signal
@@ -115,9 +116,14 @@ def topic_stats(records: Iterable[TopicRecord]) -> list[dict[str, object]]:
 
 
 def ready_document(state: str, pid: int, bag: Path, records: Iterable[TopicRecord],
-                   pending: Sequence[str], messages: int) -> dict[str, Any]:
-    """The ready file's document (format in :mod:`wip_control.bag.ready`)."""
-    return {
+                   pending: Sequence[str], messages: int, *, error: str = '',
+                   on_disk: Mapping[str, int] | None = None) -> dict[str, Any]:
+    """The ready file's document (format in :mod:`wip_control.bag.ready`).
+
+    ``error`` (state ``'failed'``) says why the recorder stopped writing; ``on_disk`` is the
+    per-topic count of messages flushed before that.
+    """
+    document: dict[str, Any] = {
         'state': state,
         'pid': pid,
         'bag': str(bag),
@@ -126,6 +132,17 @@ def ready_document(state: str, pid: int, bag: Path, records: Iterable[TopicRecor
         'pending': list(pending),
         'messages': messages,
     }
+    if error:
+        document['error'] = error
+        document['on_disk'] = dict(on_disk or {})
+    return document
+
+
+def failure_text(bag: Path, error: str, on_disk: Mapping[str, int]) -> str:
+    """What the recorder says once a write failed (diagnostics, log, exit report)."""
+    return (f'recording stopped, the record is incomplete: {error}; '
+            f'{sum(on_disk.values())} messages flushed before it are on disk; recover with: '
+            f'wip-bag recover {bag} --out DIR (a directory on a disk with free space)')
 
 
 @dataclass(frozen=True)
@@ -139,19 +156,23 @@ class Status:
     what: str
     message: str
     values: dict[str, str]
+    error: bool = False
 
 
 def statuses(bag: Path, messages: int, stats: Sequence[dict[str, object]],
-             pending: Sequence[str]) -> list[Status]:
-    """The bag status (totals; WARN on any loss or a pending topic), then one per topic (WARN
-    on loss, or when recorded best effort)."""
+             pending: Sequence[str], failure: str = '') -> list[Status]:
+    """The bag status (totals; WARN on any loss or a pending topic; ERROR with ``failure``, the
+    text of :func:`failure_text`, once writing failed), then one per topic (WARN on loss, or
+    when recorded best effort)."""
     lost = sum(int(s['dds_lost']) for s in stats)  # type: ignore[call-overload]
     gaps = sum(int(s['stamp_gaps'] or 0) for s in stats)  # type: ignore[call-overload]
-    out = [Status(
-        warn=bool(lost or gaps or pending), what='bag',
-        message=f'{messages} messages to {bag.name}; dds_lost {lost}, stamp_gaps {gaps}',
-        values={'bag': str(bag), 'messages': str(messages), 'dds_lost': str(lost),
-                'stamp_gaps': str(gaps), 'pending_topics': ','.join(pending)})]
+    message = f'{messages} messages to {bag.name}; dds_lost {lost}, stamp_gaps {gaps}'
+    values = {'bag': str(bag), 'messages': str(messages), 'dds_lost': str(lost),
+              'stamp_gaps': str(gaps), 'pending_topics': ','.join(pending)}
+    if failure:
+        message, values['error'] = failure, failure
+    out = [Status(warn=bool(lost or gaps or pending or failure), what='bag', message=message,
+                  values=values, error=bool(failure))]
     for s in stats:
         out.append(Status(
             warn=bool(s['dds_lost'] or s['stamp_gaps'] or not s['reliable']),
@@ -161,10 +182,13 @@ def statuses(bag: Path, messages: int, stats: Sequence[dict[str, object]],
 
 
 def report_lines(bag: Path, messages: int, stats: Sequence[dict[str, object]],
-                 pending: Sequence[str]) -> list[str]:
-    """Exit report: a total line, then one line per topic."""
+                 pending: Sequence[str], failure: str = '') -> list[str]:
+    """Exit report: a total line (and the failure, if writing failed), then one line per
+    topic."""
     width = max((len(str(s['topic'])) for s in stats), default=5)
     lines = [f'recorder: {messages} messages in {bag}']
+    if failure:
+        lines.append(f'recorder: ERROR: {failure}')
     for s in stats:
         gaps = '' if s['stamp_gaps'] is None else f'  stamp_gaps {s["stamp_gaps"]}'
         unattributed = (f'  dds_gaps_unattributed {s["dds_gaps_unattributed"]}'
@@ -174,6 +198,57 @@ def report_lines(bag: Path, messages: int, stats: Sequence[dict[str, object]],
     if pending:
         lines.append(f'  never recorded (type unknown): {", ".join(pending)}')
     return lines
+
+
+class ReceiveClock:
+    """The ROS (sim) time at which a message arrived, from the ``/clock`` arrivals.
+
+    The recorder takes messages in batches, topic by topic, so "the newest ``/clock`` taken"
+    can be far ahead of a message that waited in its queue. Each ``/clock`` message is fed
+    with its DDS reception timestamp (system clock, ns); a message's log time is the value of
+    the newest ``/clock`` received at or before the message itself. Times are ns.
+
+    Parameters
+    ----------
+    history : int
+        ``/clock`` arrivals kept (4096: 4 s of a 1 kHz clock; older messages get the oldest).
+    """
+
+    def __init__(self, history: int = 4096) -> None:
+        if history < 1:
+            raise ValueError(f'history must be >= 1, got {history}')
+        self.history = history
+        self.latest = 0  # newest /clock value [ns] (0 before the first)
+        self._received: list[int] = []
+        self._sim: list[int] = []
+        self._trimmed = False
+
+    def tick(self, received_ns: int, sim_ns: int) -> None:
+        """One ``/clock`` message: its reception time and value."""
+        self.latest = sim_ns
+        if not received_ns:
+            return
+        received, sim = self._received, self._sim
+        if received and received_ns < received[-1]:  # out of order (never expected)
+            index = bisect_right(received, received_ns)
+            received.insert(index, received_ns)
+            sim.insert(index, sim_ns)
+        else:
+            received.append(received_ns)
+            sim.append(sim_ns)
+        if len(received) > 2 * self.history:
+            del received[:self.history], sim[:self.history]
+            self._trimmed = True
+
+    def at(self, received_ns: int) -> int:
+        """Sim time [ns] of a message received at ``received_ns`` (0: unknown -> newest)."""
+        received = self._received
+        if not received_ns or not received or received_ns >= received[-1]:
+            return self.latest
+        index = bisect_right(received, received_ns) - 1
+        if index < 0:
+            return self._sim[0] if self._trimmed else 0
+        return self._sim[index]
 
 
 class Deadlines:

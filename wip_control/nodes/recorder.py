@@ -9,7 +9,9 @@ graph shows its type. Subscriptions are reliable, volatile, keep-last ``queue_de
 a topic whose publishers all offer best effort is re-subscribed best effort (as rosbag2 adapts).
 
 Per message: ``log_time`` = receive time on the ROS clock: the DDS reception timestamp (system
-clock) or, with ``use_sim_time``, the latest ``/clock`` the recorder has received;
+clock) or, with ``use_sim_time``, the newest ``/clock`` received before the message (matched
+on the DDS reception timestamps by :class:`wip_control.bag.bookkeeping.ReceiveClock`, so a
+message that waited in its queue while ``/clock`` was taken on is not stamped late);
 ``publish_time`` = the DDS source timestamp (what rosbag2 Jazzy stores as ``send_timestamp``);
 ``sequence`` = the publication sequence number (mod 2**32). The channel of a topic is created on
 its first message, with the offered QoS of the publishers matched at that moment.
@@ -30,6 +32,17 @@ see ``bench/bench_recorder.py``). Those subscriptions live on a hidden companion
 ``_<name>_io``; the ``recorder`` node itself (parameters, ``/diagnostics``, sim-time clock) is
 serviced by an ``EventsExecutor`` every ~10 ms. Loss is logged once per diagnostics period,
 never per message: rclpy's logger inspects the call stack (~1 ms per call, even throttled).
+
+Flushing: every ``flush_period`` of wall time *and* whenever the log time of what was written
+advanced by ``flush_period`` since the last flush (a lockstep run faster than real time
+advances the sim clock faster than the wall clock), so a SIGKILL loses at most about one
+``flush_period`` of log time per topic, plus what DDS had not delivered yet.
+
+Write failures (disk full): the recorder stops writing, cuts the file back to its last
+complete chunk (recoverable with ``wip-bag recover BAG --out DIR``), reports the error
+(naming the errno, e.g. ``ENOSPC``, and the bag) on ``/diagnostics`` at ERROR level, in its
+log, its ready file (state ``failed``) and exit report, keeps taking (and dropping) messages so
+no publisher is held up, and exits with status 1 when stopped.
 
 Readiness: parameter ``ready_file`` (see :mod:`wip_control.bag.ready`).
 Shutdown: on SIGINT/SIGTERM the recorder takes what its subscriptions still hold, then closes
@@ -68,7 +81,7 @@ from wip_control.bag.recording import (
     run_metadata,
 )
 from wip_control.bag.recover import RUN_METADATA_RECORD
-from wip_control.bag.writer import BagWriter
+from wip_control.bag.writer import BagWriteError, BagWriter
 from wip_control.ros.bag_qos import adapt_request_to_offers, import_message_type, qos_to_bag
 from wip_control.ros.errors import StartupError
 from wip_control.ros.params import NodeParameters
@@ -105,10 +118,16 @@ class RecorderNode(Node):
         self._topics: dict[str, _Topic] = {}
         self._pending: dict[str, None] = {}  # requested topics of unknown type (ordered set)
         self._clock_only: Subscription | None = None
-        self._sim_ns = 0
+        self._receive_clock = books.ReceiveClock()
         self._wait_set: object | None = None
         self._messages = 0
         self._flushed_at = 0
+        self._newest_log = 0  # ns, newest log time written
+        self._flushed_log = 0  # ns, newest log time at the last flush
+        self._flush_log_ns = int(self.config.flush_period * 1e9)
+        self.write_error: BagWriteError | None = None
+        self._failure = ''
+        self.dropped = 0  # messages taken after a write failure (not recorded)
         self._closed = False
         self._diag = self.create_publisher(DiagnosticArray, layouts.DIAGNOSTICS, 10)
         self.bag_path = output_path(self.config)
@@ -209,9 +228,9 @@ class RecorderNode(Node):
                 return
             self._drain()
             due = jobs.due(time.monotonic())
-            if 'flush' in due and self._messages != self._flushed_at:
-                self._writer.flush()
-                self._flushed_at = self._messages
+            if self._messages != self._flushed_at and (
+                    'flush' in due or self._newest_log - self._flushed_log >= self._flush_log_ns):
+                self._flush()
             if 'house' in due:
                 executor.spin_once(timeout_sec=0.0)
             if 'graph' in due and self._check_graph():
@@ -221,6 +240,26 @@ class RecorderNode(Node):
                 self._report_loss()
         if context.ok():
             self._drain_all()
+
+    def _flush(self) -> None:
+        try:
+            self._writer.flush()
+        except BagWriteError as exc:
+            self._write_failed(exc)
+            return
+        self._flushed_at = self._messages
+        self._flushed_log = self._newest_log
+
+    def _write_failed(self, exc: BagWriteError) -> None:
+        """Stop writing: say why everywhere (log, /diagnostics ERROR, ready file, report)."""
+        if self.write_error is not None:
+            return
+        self.write_error = exc
+        self._failure = books.failure_text(self.bag_path, str(exc),
+                                           self._writer.durable_counts())
+        self.get_logger().error(self._failure)
+        self._diag.publish(self._diagnostics())
+        self._write_ready('failed')
 
     def _drain_all(self) -> None:
         """Take everything the subscriptions hold now (at shutdown, before closing)."""
@@ -253,7 +292,8 @@ class RecorderNode(Node):
                 taken = handle.take_message(self._clock_only.msg_type, True)  # type: ignore
                 if taken is None:
                     return
-                self._sim_ns = books.clock_ns(taken[0])
+                self._receive_clock.tick(taken[1]['received_timestamp'],
+                                         books.clock_ns(taken[0]))
 
     def _take(self, topic: _Topic) -> None:
         handle = topic.subscription.handle
@@ -261,26 +301,51 @@ class RecorderNode(Node):
         msg_class = topic.msg_class
         rec = topic.record
         is_clock = rec.is_clock
+        if self.write_error is not None:
+            self._discard(topic)
+            return
         writer = self._writer
         sim = self._use_sim_time
+        clock = self._receive_clock
         taken_here = 0
-        with handle:
-            while taken_here < DRAIN_BATCH:
-                taken = take(msg_class, True)
-                if taken is None:
-                    break
-                data, info = taken
-                taken_here += 1
-                if is_clock:
-                    self._sim_ns = books.clock_ns(data)
-                log_ns = self._sim_ns if sim else (info['received_timestamp'] or time.time_ns())
-                channel = rec.channel_id
-                if channel is None:
-                    channel = self._open_channel(topic)
-                sequence = info['publication_sequence_number'] or 0
-                writer.write(channel, data, log_ns, info['source_timestamp'] or 0, sequence)
-                rec.received(data, sequence)
+        newest = self._newest_log
+        try:
+            with handle:
+                while taken_here < DRAIN_BATCH:
+                    taken = take(msg_class, True)
+                    if taken is None:
+                        break
+                    data, info = taken
+                    taken_here += 1
+                    received = info['received_timestamp']
+                    if is_clock:
+                        log_ns = books.clock_ns(data)
+                        clock.tick(received, log_ns)
+                    elif sim:
+                        log_ns = clock.at(received)
+                    else:
+                        log_ns = received or time.time_ns()
+                    channel = rec.channel_id
+                    if channel is None:
+                        channel = self._open_channel(topic)
+                    sequence = info['publication_sequence_number'] or 0
+                    writer.write(channel, data, log_ns, info['source_timestamp'] or 0, sequence)
+                    rec.received(data, sequence)
+                    if log_ns > newest:
+                        newest = log_ns
+        except BagWriteError as exc:  # a chunk outgrew chunk_size and could not be written
+            self._write_failed(exc)
+        self._newest_log = newest
         self._messages += taken_here
+
+    def _discard(self, topic: _Topic) -> None:
+        """After a write failure: take and drop (publishers are not held up by our queues)."""
+        handle = topic.subscription.handle
+        with handle:
+            for _ in range(DRAIN_BATCH):
+                if handle.take_message(topic.msg_class, True) is None:
+                    return
+                self.dropped += 1
 
     def _report_loss(self) -> None:
         """Log, once per diagnostics period, topics whose loss counters grew (never per
@@ -350,10 +415,13 @@ class RecorderNode(Node):
         return [t.record for t in self._topics.values()]
 
     def _write_ready(self, state: str) -> None:
+        if self.write_error is not None:
+            state = 'failed'
         if self.config.ready_file:
             write_ready_file(self.config.ready_file, books.ready_document(
                 state, os.getpid(), self.bag_path, self._records(), list(self._pending),
-                self._messages))
+                self._messages, error=str(self.write_error or ''),
+                on_disk=self._writer.durable_counts()))
 
     def topic_stats(self) -> list[dict[str, object]]:
         """Per-topic counters (what ``/diagnostics`` and the exit report show)."""
@@ -364,17 +432,22 @@ class RecorderNode(Node):
         array.header.stamp = self.get_clock().now().to_msg()
         name = self.get_fully_qualified_name()
         for st in books.statuses(self.bag_path, self._messages, self.topic_stats(),
-                                 list(self._pending)):
+                                 list(self._pending), self._failure):
+            level = (DiagnosticStatus.ERROR if st.error else
+                     DiagnosticStatus.WARN if st.warn else DiagnosticStatus.OK)
             array.status.append(DiagnosticStatus(
-                level=DiagnosticStatus.WARN if st.warn else DiagnosticStatus.OK,
+                level=level,
                 name=f'{name}: {st.what}', hardware_id='wip_control', message=st.message,
                 values=[KeyValue(key=k, value=v) for k, v in st.values.items()]))
         return array
 
     def report_lines(self) -> list[str]:
         """Exit report: one line per topic."""
-        return books.report_lines(self.bag_path, self._messages, self.topic_stats(),
-                                  list(self._pending))
+        lines = books.report_lines(self.bag_path, self._messages, self.topic_stats(),
+                                   list(self._pending), self._failure)
+        if self.dropped:
+            lines.append(f'  dropped after the write failure: {self.dropped} messages')
+        return lines
 
     def close(self) -> None:
         """Close the bag (summary, metadata.yaml), update the ready file, print the report."""
@@ -382,7 +455,11 @@ class RecorderNode(Node):
             return
         self._closed = True
         self._report_loss()
-        self._writer.close()
+        if self.write_error is None:
+            try:
+                self._writer.close()
+            except BagWriteError as exc:
+                self._write_failed(exc)
         self._write_ready('closed')
         print('\n'.join(self.report_lines()), flush=True)
 
@@ -415,6 +492,9 @@ def main(args: Sequence[str] | None = None) -> int:
         node.record(executor, stop)
         if stop.is_set:
             node.get_logger().info(f'{stop.signal_name}: closing the bag')
+        node.close()
+        if node.write_error is not None:
+            return 1
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (BagError, StartupError, ParameterException, NameValidationException) as exc:

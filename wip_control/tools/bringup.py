@@ -243,6 +243,7 @@ class RunReport:
     counters: dict[str, dict[str, str]] = field(default_factory=dict)
     stopped: dict[str, str] = field(default_factory=dict)
     bag: str = ''
+    record: str = ''  # the record's state (complete, or why not), from the recorder's ready file
     cpu: dict[str, float] = field(default_factory=dict)  # CPU s per process during the run
 
 
@@ -512,10 +513,26 @@ def run(args: argparse.Namespace, out: Callable[[str], None] = print) -> RunRepo
         rclpy.try_shutdown()
         if lease is not None:
             lease.release()
+    record_complete = True
+    if the_run.bag is not None:
+        from wip_control.bag.metadata import BagError
+        from wip_control.bag.ready import read_ready_file, record_state
+        recorder = the_run.group.processes.get('recorder')
+        try:
+            document = read_ready_file(the_run.ready_file)
+        except BagError as exc:
+            document = {'state': 'unreadable', 'bag': report.bag, 'error': str(exc)}
+        record_complete, report.record = record_state(
+            document, recorder.proc.returncode if recorder is not None else None)
     for name, how in report.stopped.items():
         if report.ok and not how.startswith(('sigint (status 0)', 'already_exited (status 0)')):
             report.ok = False
             report.message = f'{name} did not stop cleanly: {how}'
+            if name == 'recorder' and not record_complete:
+                report.message = f'the record is incomplete ({how})'
+    if report.ok and not record_complete:
+        report.ok = False
+        report.message = 'the record is incomplete'
     if raw:
         geometry = Geometry(R=cfg.plant.vehicle.R, d=cfg.plant.vehicle.d)
         collected = assemble(raw, geometry)
@@ -534,7 +551,8 @@ def run(args: argparse.Namespace, out: Callable[[str], None] = print) -> RunRepo
     (run_dir / 'summary.json').write_text(json.dumps({
         'ok': report.ok, 'message': report.message, 'steps': report.steps,
         'metrics': report.metrics, 'plant': report.plant, 'counters': report.counters,
-        'stopped': report.stopped, 'bag': report.bag, 'cpu_s': report.cpu,
+        'stopped': report.stopped, 'bag': report.bag, 'record': report.record,
+        'cpu_s': report.cpu,
         'controller': args.controller, 'mode': cfg.plant.sim.pacing, 'domain': domain},
         indent=2, sort_keys=True) + '\n')
     return report
@@ -564,6 +582,8 @@ def format_summary(report: RunReport, name: str) -> str:
             f'{n} {1e6 * c / report.steps:.0f}' for n, c in report.cpu.items()))
     if report.stopped:
         lines.append('stopped: ' + ', '.join(f'{n}: {h}' for n, h in report.stopped.items()))
+    if report.record:
+        lines.append(report.record)
     lines.append(f'run directory: {report.run_dir} (params.yaml, logs/, collected.npz, '
                  f'summary.json{", bag: " + report.bag if report.bag else ""})')
     if not report.ok:
