@@ -407,7 +407,10 @@ def _rewrite(work: Path, custom: dict[str, str], records: list[Record], scan: Sc
     """Write the kept records as a new closed bag in ``work`` (removed again on failure)."""
     try:
         writer = BagWriter(work, custom_data=custom, mcap_name=mcap_name, exist_ok=True)
-    except OSError as exc:
+    except (OSError, BagWriteError) as exc:  # the directory was new or empty: remove it
+        shutil.rmtree(work, ignore_errors=True)
+        if isinstance(exc, BagWriteError):
+            raise
         raise BagWriteError(work, exc, 'creating the rebuilt bag') from None
     try:
         channel_map: dict[int, int] = {}

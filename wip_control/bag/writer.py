@@ -388,13 +388,14 @@ class BagWriter:
     def close(self) -> BagMetadata:
         """Write the ``rosbag2`` metadata record, the MCAP summary and ``metadata.yaml``.
 
-        Idempotent; returns the final metadata.
+        Idempotent; returns the final metadata. After a write failure it raises that
+        :class:`BagWriteError` again (the file stays as cut, for ``wip-bag recover``).
         """
+        if self.failed is not None:
+            raise self.failed
         if self.closed:
             assert self._metadata is not None
             return self._metadata
-        if self.failed is not None:
-            raise self.failed
         meta = self.metadata()
 
         def finish() -> None:
