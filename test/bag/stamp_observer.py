@@ -2,7 +2,8 @@
 
 ``python stamp_observer.py OUT.json [--namespace /wip]`` subscribes (reliable, deep queue) to
 ``<ns>/joint_states`` and rewrites OUT.json (atomically) every 20 ms of wall time with
-``{"stamp_ns": newest header stamp [ns] or -1, "count": states received, "wall_ns": time of
+``{"stamp_ns": newest header stamp [ns] or -1, "count": states received, "errors": the first
+ERROR-level /diagnostics statuses seen ({"name", "message"}, at most 20), "wall_ns": time of
 the write}``. A test that freezes the plant (SIGSTOP) waits until ``stamp_ns`` stops moving:
 that is the last state the plant published. Plain rclpy; SIGINT/SIGTERM end it with status 0.
 """
@@ -16,6 +17,7 @@ from pathlib import Path
 import sys
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -30,12 +32,18 @@ def main() -> int:
     parser.add_argument('--namespace', default='/wip')
     args = parser.parse_args()
     out = Path(args.out)
-    state = {'stamp_ns': -1, 'count': 0}
+    state: dict = {'stamp_ns': -1, 'count': 0, 'errors': []}
 
     def on_state(msg: JointState) -> None:
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         state['stamp_ns'] = max(state['stamp_ns'], stamp)
         state['count'] += 1
+
+    def on_diagnostics(msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            level = st.level[0] if isinstance(st.level, bytes) else int(st.level)
+            if level >= 2 and len(state['errors']) < 20:
+                state['errors'].append({'name': st.name, 'message': st.message})
 
     def write() -> None:
         tmp = out.with_name(f'.{out.name}.tmp')
@@ -46,6 +54,8 @@ def main() -> int:
     node = rclpy.create_node('stamp_observer', namespace=args.namespace)
     node.create_subscription(JointState, 'joint_states', on_state,
                              QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics,
+                             QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
     node.create_timer(WRITE_PERIOD, write)
     try:
         write()

@@ -15,10 +15,14 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 import signal
-import struct
 from typing import Any
 
-from wip_control.bag.loss import Float64ArrayFirst, SequenceGapCounter, StampGapCounter
+from wip_control.bag.loss import (
+    Float64ArrayFirst,
+    SequenceGapCounter,
+    StampGapCounter,
+    time_first_ns,
+)
 from wip_control.bag.metadata import BagError
 from wip_control.bag.msgdefs import message_definition, type_description_hash
 
@@ -310,8 +314,7 @@ def channel_schema(name: str, msg_type: str, publisher_hashes: Iterable[str]) ->
 
 def clock_ns(data: bytes) -> int:
     """ns of a serialized ``rosgraph_msgs/Clock`` (``builtin_interfaces/Time clock``)."""
-    sec, nanosec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
-    return max(0, sec * 1_000_000_000 + nanosec)
+    return time_first_ns(data)
 
 
 class StopFlag:

@@ -17,12 +17,18 @@ Two independent signals, both cheap enough for every message:
 :func:`float64_array_first` reads ``data[0]`` from the CDR bytes of a ``Float64MultiArray``
 with the one walker of those bytes (:mod:`wip_control.wire.cdr`); :class:`Float64ArrayFirst`
 caches the header of the last message per topic so the common case is one byte comparison.
+
+:func:`message_stamp_ns` reads the stamp of any per-step message of the stack (``header.stamp``,
+``/clock``, ``data[0]``); :func:`tail_loss_ms` compares the newest stamps that reached a bag with
+the newest state published, per topic: what a killed recorder lost.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 import math
+import struct
 
 from wip_control.wire import cdr
 
@@ -130,3 +136,55 @@ def float64_array_first(buffer: bytes) -> float | None:
     except cdr.CdrError:
         return None
     return cdr.first_value(buffer, header) if header.count else None
+
+
+#: Types whose serialized form starts with a ``builtin_interfaces/Time`` (a std_msgs/Header
+#: first, or rosgraph_msgs/Clock): their stamp is the 8 bytes after the CDR encapsulation.
+TIME_FIRST_TYPES = frozenset({'sensor_msgs/msg/JointState', 'nav_msgs/msg/Odometry',
+                              'rosgraph_msgs/msg/Clock', 'diagnostic_msgs/msg/DiagnosticArray'})
+FLOAT_ARRAY = 'std_msgs/msg/Float64MultiArray'
+
+
+def time_first_ns(data: bytes) -> int:
+    """ns of the ``builtin_interfaces/Time`` at the start of CDR ``data`` (a header stamp or a
+    ``/clock`` value); negative times clamp to 0."""
+    sec, nanosec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
+    return max(0, sec * 1_000_000_000 + nanosec)
+
+
+def message_stamp_ns(msg_type: str, data: bytes) -> int | None:
+    """The stamp [ns] of one message of the stack: ``header.stamp`` or the ``/clock`` value for
+    :data:`TIME_FIRST_TYPES`, ``data[0]`` (s) for ``Float64MultiArray``; ``None`` otherwise."""
+    if msg_type in TIME_FIRST_TYPES:
+        return time_first_ns(data)
+    if msg_type == FLOAT_ARRAY:
+        first = float64_array_first(data)
+        return None if first is None or not math.isfinite(first) else round(first * 1e9)
+    return None
+
+
+def newest_stamps_ns(messages: Iterable[tuple[str, str, bytes]]) -> dict[str, int]:
+    """Newest stamp [ns] per topic of ``(topic, type, data)`` items (unstamped types left out)."""
+    newest: dict[str, int] = {}
+    for topic, msg_type, data in messages:
+        stamp = message_stamp_ns(msg_type, data)
+        if stamp is not None and stamp > newest.get(topic, -1):
+            newest[topic] = stamp
+    return newest
+
+
+def tail_loss_ms(published_ns: int, on_disk_ns: Mapping[str, int],
+                 topics: Iterable[str]) -> dict[str, float]:
+    """Per topic, how much log time [ms] a killed recorder lost at the end.
+
+    Parameters
+    ----------
+    published_ns
+        Stamp [ns] of the newest state the plant had published when the recorder died.
+    on_disk_ns
+        Newest stamp [ns] per topic in the recovered bag (:func:`newest_stamps_ns`).
+    topics
+        The per-step topics to report; a topic with nothing on disk loses everything
+        (``published_ns`` ms).
+    """
+    return {t: (published_ns - on_disk_ns.get(t, 0)) / 1e6 for t in topics}
