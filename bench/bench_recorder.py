@@ -10,6 +10,11 @@ the recorder's user+system CPU time over the publishing window / that window (1.
 First, the writer alone (no ROS): messages/s by flush interval, i.e. by chunk size, since each
 flush closes a chunk. Prints tables; asserts nothing (timings on a shared 2-core machine vary
 from run to run).
+
+``--kill-at S [S ...]``: instead, what a SIGKILL costs in a lockstep run of the whole stack: at
+each sim time S the plant is frozen and the recorder SIGKILLed, the bag recovered, and the loss
+per topic printed in ms of log time (newest stamp published minus newest stamp on disk; see
+``test/bag/killed_recorder.py``, which this runs).
 """
 
 from __future__ import annotations
@@ -32,6 +37,7 @@ from wip_control.tools.processes import (
 )
 
 TOPIC = '/bench/data'
+KILLED_RECORDER = Path(__file__).resolve().parents[1] / 'test' / 'bag' / 'killed_recorder.py'
 HEADER = struct.pack('<4sII', b'\x00\x01\x00\x00', 0, 0)  # CDR LE, no dims, data_offset 0
 
 
@@ -150,6 +156,28 @@ def _reported_loss(report: str) -> int:
     return -1
 
 
+def kill_table(kill_at: list[float], duration: float) -> None:
+    """SIGKILL the recorder of a lockstep stack at each sim time; print the loss per topic."""
+    import json
+    import subprocess
+
+    with tempfile.TemporaryDirectory() as tmp:
+        proc = subprocess.run([sys.executable, str(KILLED_RECORDER), tmp, '--kill-at',
+                               *map(str, kill_at), '--duration', str(duration)],
+                              capture_output=True, text=True, check=False)
+    if proc.returncode != 0:
+        raise RuntimeError(f'killed_recorder.py failed:\n{proc.stderr[-3000:]}')
+    rows = [json.loads(line) for line in proc.stdout.splitlines() if line.startswith('{')]
+    topics = list(rows[0]['loss_ms']) if rows else []
+    print('recorder SIGKILLed mid-run (lockstep, flush_period 0.05 s): loss per topic, ms of '
+          'log time')
+    print(f'{"kill at s":>9} {"t_k s":>7} ' + ' '.join(f'{t.rsplit("/", 1)[1][:11]:>11}'
+                                                     for t in topics))
+    for row in rows:
+        print(f'{row["kill_at"]:9.2f} {row["published_s"]:7.3f} ' + ' '.join(
+            f'{row["loss_ms"][t]:11.1f}' for t in topics), flush=True)
+
+
 def main() -> int:
     if len(sys.argv) > 1 and sys.argv[1] == '--publish':
         return publish(float(sys.argv[2]), float(sys.argv[3]), sys.argv[4])
@@ -158,7 +186,14 @@ def main() -> int:
     parser.add_argument('--seconds', type=float, default=3.0)
     parser.add_argument('--queue-depth', type=int, default=1000)
     parser.add_argument('--no-offline', action='store_true', help='skip the writer-only table')
+    parser.add_argument('--kill-at', type=float, nargs='+', default=None, metavar='S',
+                        help='measure SIGKILL loss per topic at these sim times instead')
+    parser.add_argument('--kill-duration', type=float, default=20.0,
+                        help='run length of the --kill-at runs, s')
     args = parser.parse_args()
+    if args.kill_at:
+        kill_table(args.kill_at, args.kill_duration)
+        return 0
     with allocate_domain_id() as lease, tempfile.TemporaryDirectory() as tmp:
         if not args.no_offline:
             offline(200_000, Path(tmp))
