@@ -35,8 +35,11 @@ never per message: rclpy's logger inspects the call stack (~1 ms per call, even 
 
 Flushing: every ``flush_period`` of wall time *and* whenever the log time of what was written
 advanced by ``flush_period`` since the last flush (a lockstep run faster than real time
-advances the sim clock faster than the wall clock), so a SIGKILL loses at most about one
-``flush_period`` of log time per topic, plus what DDS had not delivered yet.
+advances the sim clock faster than the wall clock), checked after every topic's batch (so
+draining a backlog never holds more than that in memory), so a SIGKILL loses at most about one
+``flush_period`` of log time per topic, plus what was still queued for the recorder: messages
+that arrived while this process got no CPU (stalls of 50-100 ms measured on a loaded 2-core
+machine) sit in the subscriptions' queues, where no flush can reach them.
 
 Write failures (disk full): the recorder stops writing, cuts the file back to its last
 complete chunk (recoverable with ``wip-bag recover BAG --out DIR``), reports the error
@@ -128,6 +131,7 @@ class RecorderNode(Node):
         self.write_error: BagWriteError | None = None
         self._failure = ''
         self.dropped = 0  # messages taken after a write failure (not recorded)
+        self._jobs: books.Deadlines | None = None
         self._closed = False
         self._diag = self.create_publisher(DiagnosticArray, layouts.DIAGNOSTICS, 10)
         self.bag_path = output_path(self.config)
@@ -221,6 +225,7 @@ class RecorderNode(Node):
                                 'house': HOUSEKEEPING_PERIOD,
                                 'graph': self.config.graph_period,
                                 'diag': self.config.diagnostics_period}, time.monotonic())
+        self._jobs = jobs
         context = self.context
         while context.ok() and not stop.is_set:
             self._wait(jobs.timeout(time.monotonic()))
@@ -228,8 +233,7 @@ class RecorderNode(Node):
                 return
             self._drain()
             due = jobs.due(time.monotonic())
-            if self._messages != self._flushed_at and (
-                    'flush' in due or self._newest_log - self._flushed_log >= self._flush_log_ns):
+            if 'flush' in due and self._messages != self._flushed_at:
                 self._flush()
             if 'house' in due:
                 executor.spin_once(timeout_sec=0.0)
@@ -240,6 +244,20 @@ class RecorderNode(Node):
                 self._report_loss()
         if context.ok():
             self._drain_all()
+
+    def _maybe_flush(self) -> None:
+        """Flush if the log time written advanced by ``flush_period`` since the last flush or
+        the wall-clock flush is due: called after every topic's batch, so a long drain of a
+        backlog (after a stall of this process) never keeps more than that in memory."""
+        if self._messages == self._flushed_at:
+            return
+        jobs = self._jobs
+        now = time.monotonic()
+        if (self._newest_log - self._flushed_log >= self._flush_log_ns
+                or jobs is not None and now >= jobs.next['flush']):
+            if jobs is not None:
+                jobs.next['flush'] = now + jobs.periods['flush']
+            self._flush()
 
     def _flush(self) -> None:
         try:
@@ -284,6 +302,7 @@ class RecorderNode(Node):
             self._take_clock_only()
         for topic in self._order:
             self._take(topic)
+            self._maybe_flush()
 
     def _take_clock_only(self) -> None:
         handle = self._clock_only.handle  # type: ignore[union-attr]
