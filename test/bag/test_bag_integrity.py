@@ -47,7 +47,7 @@ def _bag(path: Path, chunks: int = 4) -> Path:
 
 def _chunk_offsets(path: Path) -> list[int]:
     with BagReader(path) as reader:
-        return sorted(c.chunk_start_offset for c in reader._summary.chunk_indexes)
+        return [offset for offset, _ in reader.chunk_extents()]
 
 
 def _flip(path: Path, offset: int) -> None:

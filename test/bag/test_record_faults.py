@@ -70,17 +70,17 @@ def test_corrupt_chunk_is_an_error_for_info_play_and_plot_unless_skipped(
     assert code == 0, out
     bag = tmp_path / 'run' / 'bag'
     with BagReader(bag) as reader:
-        chunks = sorted(reader._summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+        chunks = reader.chunk_extents()
         assert len(chunks) >= 3, len(chunks)  # flushed every 50 ms: many chunks
-        victim = chunks[len(chunks) // 2]
+        offset, length = chunks[len(chunks) // 2]
         total = reader.message_count
     mcap = next(bag.glob('*.mcap'))
     with open(mcap, 'r+b') as f:  # one byte in the middle of that chunk's records
-        f.seek(victim.chunk_start_offset + victim.chunk_length // 2)
+        f.seek(offset + length // 2)
         byte = f.read(1)
-        f.seek(victim.chunk_start_offset + victim.chunk_length // 2)
+        f.seek(offset + length // 2)
         f.write(bytes([byte[0] ^ 0x10]))
-    named = f'chunk at offset {victim.chunk_start_offset}'
+    named = f'chunk at offset {offset}'
     with pytest.raises(BagCorruptError, match=named):
         BagReader(bag)
 

@@ -388,6 +388,12 @@ class BagReader:
         assert stats is not None
         return stats.chunk_count
 
+    def chunk_extents(self) -> list[tuple[int, int]]:
+        """``(byte offset, length)`` of each chunk record read, in file order (bad chunks
+        skipped with ``skip_corrupt`` are not listed)."""
+        return sorted((c.chunk_start_offset, c.chunk_length)
+                      for c in self._summary.chunk_indexes)
+
     def schemas(self) -> dict[str, Schema]:
         """Schema record per type name."""
         return {s.name: s for s in self._summary.schemas.values()}
