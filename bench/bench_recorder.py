@@ -14,7 +14,7 @@ from run to run).
 ``--kill-at S [S ...]``: instead, what a SIGKILL costs in a lockstep run of the whole stack: at
 each sim time S the plant is frozen and the recorder SIGKILLed, the bag recovered, and the loss
 per topic printed in ms of log time (newest stamp published minus newest stamp on disk; see
-``test/bag/killed_recorder.py``, which this runs).
+``test/faults/killed_recorder.py``, which this runs).
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ from wip_control.tools.processes import (
 )
 
 TOPIC = '/bench/data'
-KILLED_RECORDER = Path(__file__).resolve().parents[1] / 'test' / 'bag' / 'killed_recorder.py'
+KILLED_RECORDER = Path(__file__).resolve().parents[1] / 'test' / 'faults' / 'killed_recorder.py'
 HEADER = struct.pack('<4sII', b'\x00\x01\x00\x00', 0, 0)  # CDR LE, no dims, data_offset 0
 
 

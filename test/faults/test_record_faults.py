@@ -12,6 +12,8 @@ lockstep stack (``wip-bringup``, own domain, localhost discovery).
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 import json
 import os
 from pathlib import Path
@@ -19,6 +21,7 @@ import shutil
 import subprocess
 import sys
 
+from harness import Result
 from killed_recorder import kill_recorder_mid_run, PER_STEP
 import pytest
 
@@ -27,6 +30,20 @@ from wip_control.bag.ready import read_ready_file
 from wip_control.tools.processes import wait_for
 
 pytestmark = pytest.mark.timeout(420)
+
+
+@contextmanager
+def recorded(record, name: str, data_lost: str = 'n/a') -> Iterator[dict]:
+    """Report the test as a fault case (``case record/<name>: PASS|FAIL``) in the suite's
+    summary; ``note['data_lost']`` set inside the block goes into its table."""
+    note = {'data_lost': data_lost}
+    try:
+        yield note
+    except Exception as exc:  # an assertion failed: a FAIL line, then the failure itself
+        record(Result(name, 'record', False, str(exc).splitlines()[0][:200] if str(exc)
+                      else type(exc).__name__, data_lost=note['data_lost']))
+        raise
+    record(Result(name, 'record', True, '', survived=True, data_lost=note['data_lost']))
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent.parent
@@ -47,8 +64,15 @@ def _bringup(processes, run_dir: Path, *args: str) -> tuple[int, str]:
     return managed.proc.returncode, managed.output() + managed.errors()
 
 
-def test_sigkilled_recorder_loses_at_most_one_flush_period_per_topic(processes, tmp_path):
+def test_sigkilled_recorder_loses_at_most_one_flush_period_per_topic(processes, tmp_path,
+                                                                    record):
+    with recorded(record, 'recorder:sigkill') as note:
+        _sigkill_case(processes, tmp_path, note)
+
+
+def _sigkill_case(processes, tmp_path: Path, note: dict) -> None:
     result = kill_recorder_mid_run(processes, tmp_path / 'run', kill_at=1.0, duration=20.0)
+    note['data_lost'] = f'<= {max(result.loss_ms.values()):.0f} ms of log time per topic'
     print('published until', result.published_ns / 1e9, 's; loss per topic (ms):',
           json.dumps(result.loss_ms, indent=1))
     assert result.published_ns >= 1e9
@@ -65,7 +89,12 @@ def test_sigkilled_recorder_loses_at_most_one_flush_period_per_topic(processes, 
 
 
 def test_corrupt_chunk_is_an_error_for_info_play_and_plot_unless_skipped(
-        processes, ros_env, tmp_path):
+        processes, ros_env, tmp_path, record):
+    with recorded(record, 'bag:flipped_byte', 'the corrupted chunk, with --skip-corrupt'):
+        _corrupt_case(processes, ros_env, tmp_path)
+
+
+def _corrupt_case(processes, ros_env, tmp_path: Path) -> None:
     code, out = _bringup(processes, tmp_path / 'run', '--duration', '0.6')
     assert code == 0, out
     bag = tmp_path / 'run' / 'bag'
@@ -119,12 +148,17 @@ def _can_mount_tmpfs(target: Path) -> str:
     return '' if result.returncode == 0 else f'mount failed: {result.stderr.strip()}'
 
 
-def test_disk_full_is_reported_and_the_bag_recovered_elsewhere(processes, tmp_path):
+def test_disk_full_is_reported_and_the_bag_recovered_elsewhere(processes, tmp_path, record):
     disk = tmp_path / 'disk'
     disk.mkdir()
     reason = _can_mount_tmpfs(disk)
     if reason:
         pytest.skip(reason)
+    with recorded(record, 'recorder:disk_full', 'nothing flushed before ENOSPC'):
+        _disk_full_case(processes, tmp_path, disk)
+
+
+def _disk_full_case(processes, tmp_path: Path, disk: Path) -> None:
     try:
         bag = disk / 'bag'
         observed = tmp_path / 'observer.json'
