@@ -49,11 +49,17 @@ class DriveParams:
     timeout_action : str
         ``'balance'`` (the drives' balance loop), ``'zero'`` (safe torque off) or ``'hold'``
         (keep the last torque).
+    command_max : float
+        A command beyond this magnitude (N*m) is not believed at all (rejected and counted by
+        the plant, :func:`implausible_command`) rather than clamped: no controller of a drive
+        with this limit sends it, and in lockstep a rejected torque lets the real answer to the
+        step through.
     """
 
     torque_limit: float = param(200.0, unit='N*m', lo=0.0, lo_open=True)
     command_timeout: float = param(0.1, unit='s', lo=0.0, lo_open=True)
     timeout_action: str = param('balance', unit='', choices=TIMEOUT_ACTIONS)
+    command_max: float = param(2000.0, unit='N*m', lo=0.0, lo_open=True)
 
     def __post_init__(self) -> None:
         check_fields(self, 'drive')
@@ -71,6 +77,15 @@ class DriveOutput(NamedTuple):
     limited: bool    # clamped to the torque limit
     refused: bool    # the command was not finite: the previous output was kept
     timed_out: bool  # the watchdog acted
+
+
+def implausible_command(tau_l: float, tau_r: float, params: DriveParams) -> str | None:
+    """Why a wheel torque command (N*m) is not believed (None: the drive applies it, clamped)."""
+    for tau in (tau_l, tau_r):
+        if not abs(tau) <= params.command_max:  # NaN too
+            return (f'wheel torque {tau:.4g} N*m beyond drive.command_max = '
+                    f'{params.command_max:g}')
+    return None
 
 
 def clamp_torques(tau_l: float, tau_r: float, limit: float) -> tuple[float, float, bool]:

@@ -127,3 +127,11 @@ def test_the_balance_loop_is_stable_on_the_linearised_model():
     loop = BalanceLoop(VehicleParams())
     assert all(p.real < 0 for p in loop.closed_loop_poles)
     assert loop.k_yaw > 0  # tau1 = -k omega opposes the turning
+
+
+def test_a_command_far_beyond_any_drive_is_not_believed():
+    from wip_sim.actuator import implausible_command
+    p = DriveParams(torque_limit=200.0, command_max=2000.0)
+    assert implausible_command(150.0, -1999.0, p) is None  # clamped by the drive, believed
+    assert 'command_max' in implausible_command(1e9, 0.0, p)
+    assert implausible_command(0.0, math.nan, p) is not None

@@ -62,6 +62,7 @@ from wip_control.wire.layouts import (
     WHEEL_TORQUE_CMD,
     WHEEL_TORQUE_LAYOUT,
 )
+from wip_sim.actuator import implausible_command
 from wip_sim.model import OMEGA, V, X, Y, YAW
 from wip_sim.simulator import ns_to_s, Simulator
 
@@ -245,6 +246,10 @@ class PlantNode(StackNode):
         if values is None:
             return
         t_ns = codecs.stamp_ns_of(values)
+        absurd = implausible_command(values[1], values[2], self.cfg.drive)
+        if absurd is not None:
+            self.reject(WHEEL_TORQUE_CMD, absurd)
+            return
         if not self.lockstep:
             reason = realtime_torque_verdict(t_ns, self.latest_torque[2], self.sim.t_ns)
             if reason is not None:
