@@ -182,3 +182,19 @@ def test_bound_udp_ports_reads_the_kernel_tables(tmp_path):
     assert bound_udp_ports([str(table), str(tmp_path / 'missing')]) == {0xF3CA, 0x1CE8}
     assert domain_in_use(0, {0x1CE8})  # 7400: domain 0's discovery multicast port
     assert not domain_in_use(1, {0x1CE8})
+
+
+def test_a_child_stops_on_sigint_even_when_its_parent_ignores_sigint():
+    """A bringup started with `cmd &` from a script ignores SIGINT (so would its children)."""
+    import signal
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        proc = start([sys.executable, '-c', 'import time; time.sleep(60)'])
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    try:
+        result = stop(proc, sigint_timeout=10.0)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert result.how is StopHow.SIGINT, result

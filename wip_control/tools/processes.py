@@ -147,7 +147,18 @@ def start(cmd: Sequence[str], *, env: Mapping[str, str] | None = None,
     if setpriv is not None:
         argv = [setpriv, '--pdeathsig', 'TERM', '--', *argv]
     return subprocess.Popen(argv, env=None if env is None else dict(env), cwd=cwd, stdin=stdin,
-                            stdout=stdout, stderr=stderr, start_new_session=True)
+                            stdout=stdout, stderr=stderr, start_new_session=True,
+                            preexec_fn=_default_sigint)
+
+
+def _default_sigint() -> None:
+    """In the child before exec: SIGINT back to its default action.
+
+    A process started in the background by a non-interactive shell (``cmd &`` in a script, a
+    CI runner) ignores SIGINT, and an ignored signal stays ignored across ``exec``: every child
+    would then ignore the SIGINT that :func:`stop` sends first, as ``ros2 launch`` does.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 class StopHow(enum.Enum):
