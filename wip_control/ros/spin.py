@@ -104,7 +104,7 @@ def node_main(factory: Callable[[], StackNode], args: list[str] | None = None) -
     otherwise.
     """
     argv = sys.argv if args is None else args
-    name = getattr(factory, '__name__', 'node')
+    name = os.path.basename(argv[0]) if argv else getattr(factory, '__name__', 'node')
     try:
         for path in params_files(argv):  # rcl's parser keeps the last of a duplicate key
             load_yaml(path)
