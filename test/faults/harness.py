@@ -522,7 +522,10 @@ def run_kill(config: str, node: str, directory: Path, env: dict[str, str]) -> Re
     elif node == 'plant':
         # A stale controller reports ERROR and goes silent (no torque into a dead plant).
         ctrl = (res.get('diag_after') or {}).get(fqn('adaptive_controller')) or {}
-        late_tau = tau[tau[:, 0] > wall_kill + 0.5] if len(tau) else tau  # wall s
+        # Answers to states published before the kill may still arrive late on a loaded
+        # machine (the chain drains its queues); a stream lasting 2 s after the kill is a
+        # controller that keeps commanding a dead plant.
+        late_tau = tau[tau[:, 0] > wall_kill + 2.0] if len(tau) else tau  # wall s
         if ctrl.get('level') != 2 or 'stale' not in ctrl.get('message', ''):
             failures.append(f'the controller does not report its state stale: '
                             f'{ctrl.get("message")!r}')
