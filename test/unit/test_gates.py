@@ -163,3 +163,7 @@ def test_reference_motion_gate_rejects_a_shifted_copy_of_the_generator_output():
         gate.commit(k * MS, sample(k))
     assert 'tilt_d' in gate.check(5 * MS, sample(5, shift=0.005))
     assert gate.check(5 * MS, sample(5)) is None
+    # under the last accepted stamp only the identical sample (a repeat) is believed
+    assert gate.check(4 * MS, sample(4)) is None
+    assert 'different sample' in gate.check(4 * MS, sample(4, shift=0.02))
+    assert 'before the last accepted' in gate.check(3 * MS, sample(3))

@@ -245,12 +245,18 @@ class ReferenceMotionGate:
         self.last: tuple[int, Sequence[float]] | None = None
 
     def check(self, t_ns: int, values: Sequence[float]) -> str | None:
+        """None if the sample can follow the last accepted one, else why not. One source
+        sends each stamp once, in order: an earlier stamp, or a different sample under the
+        last accepted stamp, comes from somebody else."""
         if self.last is None:
             return None
         t0, v0 = self.last
+        if t_ns < t0:
+            return f'stamp {t_ns * 1e-9:.9f} s is before the last accepted {t0 * 1e-9:.9f} s'
+        if t_ns == t0:
+            return None if tuple(values) == v0 else \
+                'a different sample under an already accepted stamp'
         dt = (t_ns - t0) * 1e-9
-        if dt <= 0.0:
-            return None
         p = self.params
         for name, i_pos, i_rate in self.pairs:
             rate, acc = (p.tilt_rate_max, p.tilt_acc_max) if name.startswith('tilt') else \
