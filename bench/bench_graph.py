@@ -39,17 +39,20 @@ def in_process(period: float, duration: float, controller: str = 'adaptive') -> 
 
 def graph_run(workdir: Path, label: str, period: float, duration: float, mode: str = 'lockstep',
               controller: str = 'adaptive', executor: str = 'events', depth: int = 10,
-              clock_every: int = 1, composed: bool = False, record: bool = False) -> dict:
+              clock_period: float | None = None, composed: bool = False, record: bool = False,
+              env_extra: dict[str, str] | None = None) -> dict:
     run_dir = workdir / label.replace(' ', '_').replace('/', '_')
     cmd = [sys.executable, '-m', 'wip_control.tools.bringup', '--no-record' if not record else
            '--record', *([str(run_dir / 'bag')] if record else []), '--run-dir', str(run_dir),
            '--controller', controller, '--mode', mode, '--duration', str(duration),
-           '--set', f'plant.sim.control_period={period!r}', '--clock-every', str(clock_every)]
+           '--set', f'plant.sim.control_period={period!r}']
+    if clock_period is not None:
+        cmd += ['--clock-period', repr(clock_period)]
     if composed:
         cmd.append('--composed')
     with processes.allocate_domain_id() as lease:
         env = processes.ros_environment(lease.domain_id)
-        env.update(WIP_EXECUTOR=executor, WIP_STATE_QOS_DEPTH=str(depth))
+        env.update(WIP_EXECUTOR=executor, WIP_STATE_QOS_DEPTH=str(depth), **(env_extra or {}))
         proc = processes.start(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
         try:
             out = proc.communicate(timeout=600)[0].decode(errors='replace')
@@ -68,6 +71,7 @@ def graph_run(workdir: Path, label: str, period: float, duration: float, mode: s
     steps = summary['steps'] or 1
     cpu = summary.get('cpu_s', {})
     result['cpu_us_per_step'] = sum(cpu.values()) * 1e6 / steps
+    result['cpu_us_per_step_by_node'] = {k: v * 1e6 / steps for k, v in cpu.items()}
     if 'recorder' in cpu and sum(cpu.values()) > 0:
         result['recorder_cpu_share'] = cpu['recorder'] / sum(cpu.values())
     return result
@@ -87,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
         if not args.quick:
             variants += [('single-threaded', {'executor': 'single'}),
                          ('events, depth 1', {'depth': 1}),
-                         ('events, /clock every 10', {'clock_every': 10}),
+                         ('events, /clock every step', {'clock_period': 0.0}),
                          ('composed (1 process)', {'composed': True}),
                          ('events + recorder', {'record': True})]
         for period in (1e-3, 2e-3):
@@ -112,6 +116,10 @@ def main(argv: list[str] | None = None) -> int:
             cpu = f'{res["cpu_us_per_step"]:.0f}' if 'cpu_us_per_step' in res else '-'
             print(f'{name:48s} {res["steps_per_s"]:8.0f} {res["rtf"]:6.3f} {ratio:6.3f} '
                   f'{cpu:>11s} {res.get("misses", 0):6d}')
+            per_node = res.get('cpu_us_per_step_by_node', {})
+            if per_node:
+                print(' ' * 4 + 'CPU us/step by process: ' + ', '.join(
+                    f'{k} {v:.0f}' for k, v in sorted(per_node.items())))
         by_name = dict((name, res) for name, res, _ in rows)
         plain = by_name.get('Tc 1 ms lockstep, events, depth 10', {})
         rec = by_name.get('Tc 1 ms lockstep, events + recorder', {})

@@ -1,8 +1,8 @@
 """The record survives: a SIGKILLed recorder, a full disk and a corrupted bag, on a real
 lockstep stack (``wip-bringup``, own domain, localhost discovery).
 
-- SIGKILL: the loss per topic is at most one flush period of log time plus one control step
-  (see ``killed_recorder.py`` for how the published end is pinned down).
+- SIGKILL: the loss per topic is at most one flush period of log time plus the batching and
+  one control step (see ``killed_recorder.py`` for how the published end is pinned down).
 - Disk full (root only: a 2 MB tmpfs): the recorder says ENOSPC and the bag on /diagnostics
   (ERROR), in its ready file and exit report, exits 1 without a traceback; the bringup summary
   says the record is incomplete; recovery in place fails clearly, ``--out`` works.
@@ -50,6 +50,8 @@ REPO = HERE.parent.parent
 PAPER = REPO / 'config' / 'paper.yaml'
 FLUSH_PERIOD_MS = 50.0  # the recorder's default flush_period
 STEP_MS = 1.0  # control period of config/paper.yaml
+BATCH_PERIOD_MS = 5.0  # the recorder's default batch_period
+CLOCK_PERIOD_MS = 10.0  # the plant's default clock_period
 
 
 def _run(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
@@ -79,10 +81,15 @@ def _sigkill_case(processes, tmp_path: Path, note: dict) -> None:
     assert result.recovery.rewritten and not result.recovery.bad_chunks
     # Tolerance: the recorder flushes once the log time written advanced by flush_period (or
     # flush_period of wall time passed), checked after every drain, so what was only in memory
-    # spans < flush_period of log time; the stack's answer to the last state may still be on
-    # its way (one step); DDS latency (~0.1 ms) is well inside that step.
+    # spans < flush_period of log time. Before that, a message waits in the subscription queue
+    # at most batch_period of wall time (drains are batched), which is at most 2 batch periods
+    # of log time while the lockstep graph runs at most 2x real time (it reaches ~1-1.3x here).
+    # The stack's answer to the last state may still be on its way (one step), and /clock
+    # goes out every clock_period only; DDS latency (~0.1 ms) is well inside a step.
     for topic in PER_STEP:
-        assert 0.0 <= result.loss_ms[topic] <= FLUSH_PERIOD_MS + STEP_MS, (topic, result.loss_ms)
+        newest_possible = CLOCK_PERIOD_MS if topic == '/clock' else STEP_MS
+        allowed = FLUSH_PERIOD_MS + 2 * BATCH_PERIOD_MS + newest_possible
+        assert 0.0 <= result.loss_ms[topic] <= allowed, (topic, result.loss_ms)
     # The summary says the record is incomplete and how to recover it.
     assert 'record: INCOMPLETE' in result.summary['record']
     assert 'wip-bag recover' in result.summary['record']

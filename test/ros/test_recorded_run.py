@@ -45,7 +45,11 @@ def test_recorded_paper_run_is_complete_and_its_figures_and_metrics_match(run_br
             assert np.array_equal(np.round(stamps * 1e9).astype(np.int64), expected), topic
         js = [m.message.header.stamp for m in reader.decoded([f'/wip/{JOINT_STATES}'])]
         assert [s.sec * 10**9 + s.nanosec for s in js] == expected.tolist()
-        assert counts['clock'] >= steps + 1
+        # /clock every clock_period (plant default 10 ms) and with the last state.
+        every = round(0.01 / cfg.plant.sim.control_period)
+        clock = [m.message.clock for m in reader.decoded(['/clock'])]
+        clock_ns = [c.sec * 10**9 + c.nanosec for c in clock]
+        assert clock_ns == sorted(set(expected[::every].tolist()) | {int(expected[-1])})
         # The run's parameters and the code version are in the bag.
         custom = reader.metadata.custom_data
         assert 'vehicle' in custom['wip_control.run_parameters']

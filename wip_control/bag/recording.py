@@ -53,6 +53,13 @@ class RecorderConfig:
         Seconds between graph checks (pending topic types, matched publishers, QoS).
     diagnostics_period : float
         Seconds between ``/diagnostics`` messages.
+    batch_period : float
+        Seconds the recorder waits after a message woke it before it takes what the
+        subscriptions hold: the messages of that interval are taken in one batch, so a 1 kHz
+        graph wakes it a few hundred times a second instead of once per message (each wake
+        costs ~100 us of CPU on this machine). Bounded by the queues: at most
+        ``queue_depth`` messages per topic may arrive meanwhile. 0 takes every message at
+        once. The log time is the DDS reception time, so batching does not change it.
     """
 
     output: str = param('', unit='')
@@ -63,6 +70,7 @@ class RecorderConfig:
     ready_file: str = param('', unit='')
     graph_period: float = param(0.2, unit='s', lo=0.0, lo_open=True)
     diagnostics_period: float = param(1.0, unit='s', lo=0.0, lo_open=True)
+    batch_period: float = param(0.005, unit='s', lo=0.0, hi=0.05)
 
     def __post_init__(self) -> None:
         check_fields(self, '')

@@ -1,7 +1,8 @@
 """``plant``: the simulated vehicle as a ROS node, owner of ``/clock``.
 
-Publishes per control period ``Tc``: ``/clock``, then ``joint_states`` (stamped with the
-plant's integer-nanosecond time), then ``odom``; applies ``wheel_torque_cmd`` (zero-order hold
+Publishes per control period ``Tc``: ``joint_states`` (stamped with the plant's
+integer-nanosecond time), then ``odom``, and ``/clock`` before them every ``clock_period`` of
+sim time (default 10 ms, see the parameter); applies ``wheel_torque_cmd`` (zero-order hold
 over the next period). The run covers the states k = 0..N (N = duration / Tc); after state N (or
 a fall) and its torque the node ends with exit status 0.
 
@@ -71,9 +72,10 @@ EXTRA = (
                'false, it calls ~/start)'),
     extra_spec('wait_for_nodes', [], 'with autostart: node names (relative to the namespace) '
                'that must report ready on /diagnostics first; empty: none'),
-    extra_spec('clock_every_steps', 1, 'publish /clock every n-th step (1: every control '
-               'period, as DESIGN.md says; larger values save one message per sim-time node '
-               'and step at the cost of a coarser ROS time)'),
+    extra_spec('clock_period', 0.01, '/clock period, s of sim time: /clock goes out with the '
+               'state of every max(1, round(clock_period / Tc))-th step and with the last '
+               'one (0: every step). Lockstep pacing rides on the message stamps, not on '
+               '/clock; each /clock costs a delivery to every sim-time node'),
 )
 WATCHDOG_PERIOD = 0.02  # s wall: how often lockstep misses and the start are checked
 
@@ -94,10 +96,11 @@ class PlantNode(StackNode):
         self.steps = cfg.sim.steps
         self.lockstep = cfg.sim.pacing == 'lockstep'
         self.autostart = bool(self.params.value('autostart'))
-        self.clock_every = int(self.params.value('clock_every_steps'))
-        if self.clock_every < 1:
-            raise errors.StartupError(f'/wip/plant: clock_every_steps must be >= 1, got '
-                                      f'{self.clock_every}')
+        clock_period = float(self.params.value('clock_period'))
+        if not clock_period >= 0.0 or clock_period == float('inf'):
+            raise errors.StartupError(f'{self.get_fully_qualified_name()}: clock_period must '
+                                      f'be finite and >= 0 s, got {clock_period}')
+        self.clock_every = max(1, round(clock_period / cfg.sim.control_period))
         self._codecs = (codecs.ClockCodec(), codecs.JointStateCodec(), codecs.OdometryCodec())
         self._torque = codecs.ArrayCodec(WHEEL_TORQUE_LAYOUT)
         self.clock_pub = self.create_publisher(Clock, CLOCK, qos.CLOCK_QOS)
@@ -200,7 +203,8 @@ class PlantNode(StackNode):
         data = (clock.encode(t_ns), joints.encode(t_ns, sim.measurement()),
                 odom.encode(t_ns, x[X], x[Y], x[YAW], x[V], x[OMEGA]))
         self.state_bytes = data
-        if sim.step_index % self.clock_every == 0:
+        if sim.step_index % self.clock_every == 0 or sim.step_index >= self.steps or \
+                sim.fallen:
             self.clock_pub.publish(data[0])
         self.joint_pub.publish(data[1])
         self.odom_pub.publish(data[2])

@@ -227,10 +227,13 @@ class RecorderNode(Node):
                                 'diag': self.config.diagnostics_period}, time.monotonic())
         self._jobs = jobs
         context = self.context
+        batch = self.config.batch_period
         while context.ok() and not stop.is_set:
             self._wait(jobs.timeout(time.monotonic()))
             if not context.ok():
                 return
+            if batch > 0.0:  # let the messages of the next batch_period queue up
+                time.sleep(batch)
             self._drain()
             due = jobs.due(time.monotonic())
             if 'flush' in due and self._messages != self._flushed_at:

@@ -39,7 +39,12 @@ def make_executor() -> Any:
     raise StartupError(f'WIP_EXECUTOR must be "events" or "single", got {kind!r}')
 
 
-SIM_TASK_POLL = 0.002  # s wall between polls of sim-time tasks (each poll reads the ROS clock)
+SIM_TASK_POLL = 0.002  # s wall between polls of sim-time tasks on a clock that runs by itself
+
+
+def _on_sim_time(node: StackNode) -> bool:
+    """Whether ``node``'s ROS clock is sim time (it moves only when a /clock message is taken)."""
+    return node.get_clock().ros_time_is_active
 
 
 def run_nodes(nodes: Iterable[StackNode], executor: Any = None,
@@ -47,17 +52,22 @@ def run_nodes(nodes: Iterable[StackNode], executor: Any = None,
     """Spin ``nodes`` until shutdown, every node finished, or ``until()`` is true.
 
     Between ``spin_once`` calls only a clock read and a comparison run; the periodic tasks,
-    ``rclpy.ok()`` and ``until`` are checked when the earliest wall task is due, every
-    :data:`SIM_TASK_POLL` s when a node has sim-time tasks, and at least every ``max_wait`` s.
-    A node that finishes ends the wait at once.
+    ``rclpy.ok()`` and ``until`` are checked when the earliest wall task is due and at least
+    every ``max_wait`` s. Sim-time tasks: on sim time the ROS clock moves only when a
+    ``/clock`` message is taken, so they are polled after every ``spin_once`` that returned
+    (no timed wake-ups: each costs ~100 us of CPU here); on a ROS clock that runs by itself
+    (``use_sim_time`` false) every :data:`SIM_TASK_POLL` s. A node that finishes ends the
+    wait at once.
     """
     nodes = list(nodes)
     ex = executor or make_executor()
     for node in nodes:
         ex.add_node(node)
-    has_sim = any(task.clock is not time.monotonic for n in nodes for task in n._periodic)
+    sim_nodes = [n for n in nodes if any(task.clock is not time.monotonic
+                                         for task in n._periodic)]
     monotonic = time.monotonic
     next_poll = 0.0
+    on_clock = False
     try:
         while True:
             now = monotonic()
@@ -70,11 +80,15 @@ def run_nodes(nodes: Iterable[StackNode], executor: Any = None,
                     return
                 now = monotonic()
                 next_poll = min(min(n.next_wall_due() for n in nodes), now + max_wait)
-                if has_sim:
+                on_clock = all(_on_sim_time(n) for n in sim_nodes)
+                if sim_nodes and not on_clock:
                     next_poll = min(next_poll, now + SIM_TASK_POLL)
             if all(n.finished for n in nodes):
                 return
             ex.spin_once(timeout_sec=max(next_poll - now, 0.0))
+            if on_clock:
+                for node in sim_nodes:
+                    node.poll_tasks()
     finally:
         for node in nodes:
             ex.remove_node(node)
@@ -94,6 +108,22 @@ def params_files(argv: Sequence[str]) -> list[str]:
             i += 1
         i += 1
     return files
+
+
+def _profiler(name: str) -> Callable[[], None] | None:
+    """With ``WIP_PROFILE_DIR`` set, profile this process (cProfile) and return the function
+    that writes ``<dir>/<name>.pstats``; a developer's tool (``bench/profile_graph.py``)."""
+    folder = os.environ.get('WIP_PROFILE_DIR')
+    if not folder:
+        return None
+    import cProfile
+    prof = cProfile.Profile()
+    prof.enable()
+
+    def dump() -> None:
+        prof.disable()
+        prof.dump_stats(os.path.join(folder, f'{name}.pstats'))
+    return dump
 
 
 def node_main(factory: Callable[[], StackNode], args: list[str] | None = None) -> int:
@@ -117,6 +147,7 @@ def node_main(factory: Callable[[], StackNode], args: list[str] | None = None) -
               flush=True)
         return 2
     node: StackNode | None = None
+    profile = _profiler(name)
     try:
         node = factory()
         run_nodes([node])
@@ -133,6 +164,8 @@ def node_main(factory: Callable[[], StackNode], args: list[str] | None = None) -
         # SIGINT as well: a second interrupt during the clean-up must not turn a clean stop
         # into a KeyboardInterrupt traceback (SIGTERM and SIGKILL still end a hung clean-up).
         previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        if profile is not None:
+            profile()
         try:
             if node is not None:
                 node.destroy_node()

@@ -63,6 +63,7 @@ from wip_sim.simulator import PACING
 STOP_TIMEOUT = 5.0  # s per escalation stage (SIGINT -> SIGTERM -> SIGKILL), as ros2 launch
 DRAIN_TIMEOUT = 3.0  # s to receive the last messages after the plant ended
 MIN_STALL_TIMEOUT = 10.0  # s without a new state before the run counts as stalled
+RECORDER_REPORT_PERIOD = 1.0  # s, the recorder's diagnostics_period (bringup keeps the default)
 
 
 class BringupError(RuntimeError):
@@ -91,9 +92,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     rec.add_argument('--no-record', action='store_true', help='do not record')
     ap.add_argument('--run-dir', type=Path, default=None,
                     help='run directory (default: runs/<UTC time>_<scenario>_<controller>)')
-    ap.add_argument('--clock-every', type=int, default=1, metavar='N',
-                    help='the plant publishes /clock every N-th step (default 1; a benchmark '
-                         'knob: fewer /clock messages per step)')
+    ap.add_argument('--clock-period', type=float, default=None, metavar='S',
+                    help='the plant publishes /clock every S s of sim time (default: the '
+                         "plant's clock_period, 0.01; 0: every step)")
     ap.add_argument('--composed', action='store_true',
                     help='run every stack node in one process (one executor) instead of one '
                          'process per node')
@@ -104,19 +105,26 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 # The collector: an rclpy node in this process, subscribed before the start.
 
 class Collector:
-    """Raw subscriptions to the stack topics, ``/diagnostics`` readiness, the start call."""
+    """``/diagnostics`` readiness and progress, the start call and, without a recorder, raw
+    subscriptions to the stack topics the summary needs.
 
-    def __init__(self, namespace: str, controller: str) -> None:
+    With ``per_step=False`` (a recorded run) it subscribes to no per-step topic: the summary
+    is computed from the bag afterwards, and each subscription would cost a DDS delivery per
+    step on this machine's two cores. Progress then comes from the plant's ``/diagnostics``
+    (``step``, published every 0.1 s while it changes) and the recorder's per-topic counts.
+    """
+
+    def __init__(self, namespace: str, controller: str, per_step: bool = True) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.node import Node
 
         from wip_control.ros import qos, spin
         self.node = Node('bringup_collector', namespace=namespace)
-        # What the summary needs, and no more: every subscription costs a DDS delivery per step
-        # on this machine's two cores. The torques are in controller_state (and the applied
-        # ones in joint_states efforts); reference_model is in the bag when recording.
-        self.topics = [JOINT_STATES, ODOM, TILT_REFERENCE, CONTROLLER_STATE]
+        # What the summary needs, and no more. The torques are in controller_state (and the
+        # applied ones in joint_states efforts); reference_model is in the bag when recording.
+        self.topics = [JOINT_STATES, ODOM, TILT_REFERENCE, CONTROLLER_STATE] if per_step else []
         self.raw: dict[str, list[bytes]] = {t: [] for t in self.topics}
+        self.per_step = per_step
         self.subs = {}
         for topic in self.topics:
             msg_type = _message_class(TOPIC_TYPES[topic])
@@ -126,6 +134,8 @@ class Collector:
         # The other nodes' statuses when the plant reported the end of the run (afterwards the
         # controller rightly reports its state stale: the plant is gone).
         self.plant_fqn = resolve('plant', namespace)
+        self.recorder_fqn = resolve('recorder', namespace)
+        self.recorder_reports = 0  # recorder /diagnostics arrays received
         self.at_finish: dict[str, tuple[int, str, dict[str, str]]] | None = None
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
                                       qos.DIAGNOSTICS_QOS)
@@ -134,6 +144,8 @@ class Collector:
 
     def _on_diagnostics(self, msg: Any) -> None:
         from wip_control.ros import diagnostics
+        if any(status.name == f'{self.recorder_fqn}: bag' for status in msg.status):
+            self.recorder_reports += 1
         for status in msg.status:
             values = diagnostics.status_values(status)
             if status.name == self.plant_fqn and values.get('finished') == 'true' and \
@@ -141,6 +153,25 @@ class Collector:
                 self.at_finish = {k: v for k, v in self.statuses.items() if k != self.plant_fqn}
             self.statuses[status.name] = (diagnostics.status_level(status), status.message,
                                           values)
+
+    def plant_step(self) -> int:
+        """The plant's step index as its newest ``/diagnostics`` reports it (-1: none yet)."""
+        try:
+            return int(self.statuses.get(self.plant_fqn, (0, '', {}))[2].get('step', -1))
+        except ValueError:
+            return -1
+
+    def recorded(self, topic: str) -> int:
+        """Messages of ``topic`` (resolved name) the recorder reports written (-1: no report)."""
+        values = self.statuses.get(f'{self.recorder_fqn}: {topic}', (0, '', {}))[2]
+        try:
+            return int(values.get('count', -1))
+        except ValueError:
+            return -1
+
+    def progress(self) -> int:
+        """States seen so far: received ones, or (no per-step subscription) the plant's step."""
+        return len(self.raw[JOINT_STATES]) if self.per_step else self.plant_step() + 1
 
     def subscribed(self) -> bool:
         return all(s.get_publisher_count() > 0 for s in self.subs.values())
@@ -191,6 +222,20 @@ class Collector:
     def close(self) -> None:
         self.executor.remove_node(self.node)
         self.node.destroy_node()
+
+
+def raw_from_bag(bag: Path, namespace: str) -> dict[str, list[bytes]]:
+    """The serialized messages of the topics :func:`assemble` needs, read back from the bag
+    of a recorded run (the same bytes the collector would have received)."""
+    from wip_control.bag.reader import BagReader
+    names = {resolve(t, namespace): t for t in (JOINT_STATES, ODOM, TILT_REFERENCE,
+                                                CONTROLLER_STATE)}
+    raw: dict[str, list[bytes]] = {t: [] for t in names.values()}
+    with BagReader(bag) as reader:
+        present = [n for n in names if n in reader.topics]
+        for m in reader.messages(present):
+            raw[names[m.topic]].append(m.data)
+    return raw
 
 
 def _message_class(type_name: str) -> type:
@@ -434,7 +479,8 @@ class _Run:
         if not ok:
             raise BringupError(f'plant refused to start: {message}')
         t0 = time.monotonic()
-        cpu0 = self.cpu_seconds()
+        cpu0, own0 = self.cpu_seconds(), time.process_time()
+        last = dict(cpu0)
         count, last_change = 0, time.monotonic()
         self.out(f'started: {steps + 1} states, {self.cfg.plant.sim.pacing} pacing')
         plant = self.group.processes[self.plant_proc]
@@ -442,10 +488,9 @@ class _Run:
             dead = self._dead()
             if dead:
                 raise BringupError('; '.join(self._describe_death(d) for d in dead))
-            n = len(collector.raw[JOINT_STATES])
-            if n >= steps:  # the plant is about to end: its CPU time is still readable
-                cpu1 = self.cpu_seconds()
-                self.cpu = {k: cpu1[k] - cpu0[k] for k in cpu1 if k in cpu0}
+            # Sampled every pass (50 ms): the plant's CPU time is unreadable once it exited.
+            last.update(self.cpu_seconds())
+            n = collector.progress()
             if n != count:
                 count, last_change = n, time.monotonic()
             elif time.monotonic() - last_change > stall:
@@ -453,9 +498,19 @@ class _Run:
                                    f'{count} states')
             collector.spin(0.05)
         self.wall = time.monotonic() - t0
+        self.cpu = {k: last[k] - cpu0[k] for k in cpu0 if k in last}
+        self.cpu['bringup'] = time.process_time() - own0
         if plant.proc.returncode != 0:
             raise BringupError(self._describe_death(self.plant_proc))
-        # The plant ended after the torque of its last state: take what is still in flight.
+        if collector.per_step:
+            self._drain_collector()
+        elif self.bag is not None:
+            self._drain_recorder()
+
+    def _drain_collector(self) -> None:
+        """The plant ended after the torque of its last state: take what is still in flight."""
+        assert self.collector is not None
+        collector = self.collector
         headers = cdr.HeaderCache()
         last_ns = self.cfg.plant.sim.steps * self.cfg.plant.sim.period_ns
         lockstep = self.cfg.plant.sim.pacing == 'lockstep'
@@ -471,6 +526,34 @@ class _Run:
         while time.monotonic() < deadline and not (lockstep and have_last()):
             collector.spin(0.05)
         collector.spin(0.1)
+
+    def _drain_recorder(self) -> None:
+        """Wait until the recorder's reports (``/diagnostics``, every second) show the last
+        answers written: in lockstep one ``controller_state`` and one ``wheel_torque_cmd`` per
+        state, ``step + 1`` of each by the plant's final report; in realtime, counts that no
+        longer grow between two reports. Then the bag holds the run. At most
+        :data:`DRAIN_TIMEOUT` plus one report period."""
+        assert self.collector is not None
+        collector = self.collector
+        topics = [resolve(t, self.ns) for t in (CONTROLLER_STATE, WHEEL_TORQUE_CMD)]
+        expected = collector.plant_step() + 1
+        lockstep = self.cfg.plant.sim.pacing == 'lockstep'
+        deadline = time.monotonic() + DRAIN_TIMEOUT + RECORDER_REPORT_PERIOD
+        reports, previous = collector.recorder_reports, None
+        counts = [collector.recorded(t) for t in topics]
+        while time.monotonic() < deadline:
+            counts = [collector.recorded(t) for t in topics]
+            if lockstep and min(counts) >= expected:
+                return
+            if not lockstep and collector.recorder_reports != reports:
+                reports = collector.recorder_reports
+                if counts == previous:
+                    return
+                previous = counts
+            collector.spin(0.05)
+        self.out(f'warning: the recorder reported {counts} messages on {", ".join(topics)} '
+                 f'after the plant ended (expected {expected}): the bag may lack the last '
+                 'answers')
 
     def hurry(self, signum: int, frame: Any) -> None:
         """SIGINT while stopping (a second Ctrl-C): SIGKILL what still runs, no traceback."""
@@ -497,8 +580,8 @@ def run(args: argparse.Namespace, out: Callable[[str], None] = print) -> RunRepo
     run_dir = claim_run_dir(args.run_dir or default_run_dir(args.scenario, args.controller),
                             explicit=args.run_dir is not None)
     extra = graph.plant_extra(False)
-    if args.clock_every != 1:
-        extra['plant']['clock_every_steps'] = args.clock_every
+    if args.clock_period is not None:
+        extra['plant']['clock_period'] = float(args.clock_period)
     params = graph.write_params(cfg, run_dir / 'params.yaml', extra)
     lease = processes.allocate_domain_id() if args.isolated else None
     domain = lease.domain_id if lease else int(os.environ.get('ROS_DOMAIN_ID', '0') or 0)
@@ -523,7 +606,8 @@ def run(args: argparse.Namespace, out: Callable[[str], None] = print) -> RunRepo
     import rclpy
     rclpy.init(args=[], domain_id=domain)
     try:
-        the_run.collector = Collector(args.namespace, args.controller)
+        the_run.collector = Collector(args.namespace, args.controller,
+                                      per_step=the_run.bag is None)
         the_run.start_processes(params)
         the_run.wait_ready()
         the_run.run_until_end()
@@ -548,7 +632,7 @@ def run(args: argparse.Namespace, out: Callable[[str], None] = print) -> RunRepo
                 if fqn in statuses:
                     values = statuses[fqn][2]
                     report.counters[name] = {k: values.get(k, '0') for k in COUNTERS}
-            raw = collector.raw
+            raw = collector.raw if collector.per_step else {}
             collector.close()
         else:
             raw = {}
@@ -575,6 +659,13 @@ def run(args: argparse.Namespace, out: Callable[[str], None] = print) -> RunRepo
     if report.ok and not record_complete:
         report.ok = False
         report.message = 'the record is incomplete'
+    if the_run.bag is not None and not raw and collector is not None and the_run.bag.exists():
+        try:
+            raw = raw_from_bag(the_run.bag, args.namespace)
+        except Exception as exc:  # noqa: BLE001 - any unreadable bag: say so, keep the report
+            if report.ok:
+                report.ok = False
+                report.message = f'cannot read the run back from the bag: {exc}'
     if raw:
         geometry = Geometry(R=cfg.plant.vehicle.R, d=cfg.plant.vehicle.d)
         collected = assemble(raw, geometry)
