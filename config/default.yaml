@@ -188,6 +188,16 @@ scenarios:
           v: [0.0, 0.5, 0.5, 0.5, 0.0, 0.0, 0.0, -0.3, -0.3, -0.3, 0.0, 0.0, 0.0]
           omega: [0.0, 0.0, 0.3, 0.0, 0.0, -0.3, 0.0, 0.0, 0.3, 0.0, 0.0, -0.3, 0.0]
           interpolation: step
+    realtime_pacing:
+      description: applied by itself on top of the chosen scenario whenever the plant runs
+        realtime pacing (wip-bringup --mode realtime); Tc = 2 ms, the period this 2-core
+        machine sustains with the separate-process graph (README, Realtime), and the boundary
+        width DESIGN's rule asks for at that period with the realtime one-period torque delay
+        (Tc K / (m eps) <= 0.48 over the +-50 % plants, as 8e-3 at 1 ms)
+      plant:
+        sim: {control_period: 0.002}
+      adaptive_controller:
+        adaptive: {boundary_width: 0.016, theta_deadzone: 0.032}
     paper:
       description: Section VI, 5 s (yaw -3 rad, v 0.084 m/s, desired yaw rate -0.05 rad/s),
         the desired heading starting at the vehicle's

@@ -145,6 +145,13 @@
 
 scenarios:                    # not a node: named overlays read by wip-paper, bringup, launch
   ros__parameters:
+    realtime_pacing:
+      description: applied by itself whenever the plant runs realtime pacing; Tc = 2 ms, the
+        period this 2-core machine sustains with the separate-process graph (README,
+        Realtime); eps = 3e-3 stays clean at 2 ms with the one-period delay (Tc/eps = 0.67,
+        DESIGN)
+      plant:
+        sim: {control_period: 0.002}
     paper:
       description: Section VI, 5 s, as printed
     paper_yaw_3deg:

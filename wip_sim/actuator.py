@@ -6,9 +6,11 @@ of an industrial servo drive that protect the vehicle from its commander:
 * **torque limit** (a current limit): each wheel's command is clamped to
   ``+-torque_limit`` N*m, and a non-finite command is refused (the previous output is kept);
   both are counted;
-* **command watchdog**: when no fresh command arrived for ``command_timeout`` s of plant time
-  (the torque's stamp is the state it was computed from, so its age is plant time minus that
-  stamp), the drive applies ``timeout_action``: ``'balance'`` (the default: the drives' own
+* **command watchdog**, counted in control periods: the torque's stamp is the state it was
+  computed from, so its age is plant time minus that stamp. Up to ``hold_periods`` periods the
+  drive applies the newest command it has (it *holds* it through short gaps: in realtime
+  pacing an age of one or two periods is normal, a busy machine adds a few more); beyond,
+  it applies ``timeout_action``: ``'balance'`` (the default: the drives' own
   balance loop, :class:`wip_sim.balance.BalanceLoop`, brings the vehicle to rest upright, as
   the motor board of a self-balancing vehicle does), ``'zero'`` (safe torque off: the wheels
   go free and an inverted pendulum falls) or ``'hold'`` (keep the last torque). The watchdog
@@ -44,8 +46,11 @@ class DriveParams:
         runs stay below ~40 N*m per wheel and ``config/default.yaml`` limits its controller to
         150; 200 N*m leaves every controller of this project its authority (the drive never
         changes one of its runs) and stops absurd commands (1e3..1e308 N*m) at the drive.
-    command_timeout : float
-        Plant time without a fresh torque after which the watchdog acts, s (realtime pacing).
+    hold_periods : int
+        Control periods a command may age before the watchdog acts (realtime pacing). 50: 0.1 s
+        at Tc = 2 ms, well inside the tilt's unstable time constant (~0.3 s), so a held
+        torque bridges a gap without a fall; far above the ages of a loaded realtime graph
+        (README, Realtime).
     timeout_action : str
         ``'balance'`` (the drives' balance loop), ``'zero'`` (safe torque off) or ``'hold'``
         (keep the last torque).
@@ -57,16 +62,17 @@ class DriveParams:
     """
 
     torque_limit: float = param(200.0, unit='N*m', lo=0.0, lo_open=True)
-    command_timeout: float = param(0.1, unit='s', lo=0.0, lo_open=True)
+    hold_periods: int = param(50, unit='periods', lo=1, hi=100_000)
     timeout_action: str = param('balance', unit='', choices=TIMEOUT_ACTIONS)
     command_max: float = param(2000.0, unit='N*m', lo=0.0, lo_open=True)
 
     def __post_init__(self) -> None:
         check_fields(self, 'drive')
 
-    @property
-    def command_timeout_ns(self) -> int:
-        return int(round(self.command_timeout * 1e9))
+    def hold_ns(self, period_ns: int) -> int:
+        """The longest command age (ns) the drive still applies at control period
+        ``period_ns``."""
+        return self.hold_periods * period_ns
 
 
 class DriveOutput(NamedTuple):
@@ -98,8 +104,11 @@ def clamp_torques(tau_l: float, tau_r: float, limit: float) -> tuple[float, floa
 class MotorDrive:
     """Both wheel drives: torque limit, non-finite guard and the command watchdog."""
 
-    def __init__(self, params: DriveParams, vehicle: VehicleParams | None = None) -> None:
+    def __init__(self, params: DriveParams, vehicle: VehicleParams | None = None,
+                 period_ns: int = 1_000_000) -> None:
         self.params = params
+        self.period_ns = period_ns
+        self.hold_ns = params.hold_ns(period_ns)
         self.balance = BalanceLoop(vehicle or VehicleParams()) \
             if params.timeout_action == 'balance' else None
         self.last = (0.0, 0.0)
@@ -127,7 +136,7 @@ class MotorDrive:
         drive treats as a zero command that is never stale); ``state`` is the plant state the
         balance loop acts on.
         """
-        self.timed_out = age_ns is not None and age_ns > self.params.command_timeout_ns
+        self.timed_out = age_ns is not None and age_ns > self.hold_ns
         if age_ns is None:
             return self.limit(0.0, 0.0)
         if self.timed_out:

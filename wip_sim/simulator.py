@@ -103,7 +103,7 @@ class Simulator:
         self.disturbance = disturbance
         self.sim = sim
         self.geometry = Geometry(R=vehicle.R, d=vehicle.d)
-        self.drive = MotorDrive(drive or DriveParams(), vehicle)
+        self.drive = MotorDrive(drive or DriveParams(), vehicle, sim.period_ns)
         self.state = initial.vector()
         if len(self.state) != STATE_SIZE:
             raise ValueError(f'initial state has {len(self.state)} elements, expected '

@@ -467,7 +467,7 @@ class Campaign:
 
 KILL_AT = 1.0         # s of sim time when the node is killed
 KILL_WATCH = 2.5      # s wall observed afterwards
-WATCHDOG_BOUND = 0.3  # s of sim time: drive command_timeout (0.1 s) plus margin for latency
+WATCHDOG_BOUND = 0.3  # s of sim time: drive hold_periods (50: 0.05 s at 1 ms, 0.1 at 2) + margin
 # s wall for a node to refuse a bad params file: parameters are read before any DDS work, a node
 # that refuses does so within ~1-3 s here; one still running after this has accepted the file.
 START_WAIT = 15.0
@@ -499,7 +499,7 @@ def run_kill(config: str, node: str, directory: Path, env: dict[str, str]) -> Re
     failures += safety_failures(res['window'])
     js, tau = recs['js'], recs['tau']
     if node == 'adaptive_controller':
-        # The drives' watchdog: after drive.command_timeout the dead controller's last torque is
+        # The drives' watchdog: after drive.hold_periods the dead controller's last torque is
         # no longer applied (the balance loop's torques are) and the plant reports it.
         before = js[js[:, 0] / 1e9 <= t_kill]
         late = js[js[:, 0] / 1e9 > t_kill + WATCHDOG_BOUND]

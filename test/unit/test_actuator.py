@@ -32,7 +32,7 @@ def test_a_non_finite_command_is_refused_and_the_last_output_kept(bad):
 
 
 def test_the_watchdog_zeroes_a_stale_command_after_the_timeout():
-    drive = MotorDrive(DriveParams(command_timeout=0.05, timeout_action='zero'))
+    drive = MotorDrive(DriveParams(hold_periods=50, timeout_action='zero'), period_ns=MS)
     assert drive.watchdog(5.0, 5.0, 50 * MS).tau_l == 5.0  # exactly at the timeout: fresh
     out = drive.watchdog(5.0, 5.0, 51 * MS)
     assert out.timed_out and (out.tau_l, out.tau_r) == (0.0, 0.0)
@@ -41,10 +41,18 @@ def test_the_watchdog_zeroes_a_stale_command_after_the_timeout():
 
 
 def test_the_hold_action_keeps_the_last_applied_torque():
-    drive = MotorDrive(DriveParams(command_timeout=0.05, timeout_action='hold'))
+    drive = MotorDrive(DriveParams(hold_periods=50, timeout_action='hold'), period_ns=MS)
     drive.watchdog(7.0, -7.0, 0)
     out = drive.watchdog(99.0, 99.0, 60 * MS)
     assert out.timed_out and (out.tau_l, out.tau_r) == (7.0, -7.0)
+
+
+def test_the_hold_is_counted_in_control_periods():
+    # The same 50 periods are 0.1 s at Tc = 2 ms: a command 80 ms old is still applied there,
+    # and is stale at Tc = 1 ms.
+    params = DriveParams(hold_periods=50, timeout_action='zero')
+    assert not MotorDrive(params, period_ns=2 * MS).watchdog(5.0, 5.0, 80 * MS).timed_out
+    assert MotorDrive(params, period_ns=MS).watchdog(5.0, 5.0, 80 * MS).timed_out
 
 
 def test_no_command_yet_is_a_zero_command_not_a_timeout():
@@ -55,7 +63,7 @@ def test_no_command_yet_is_a_zero_command_not_a_timeout():
 
 @pytest.mark.parametrize('kw, match', [(dict(torque_limit=math.inf), 'torque_limit'),
                                        (dict(torque_limit=0.0), 'torque_limit'),
-                                       (dict(command_timeout=-1.0), 'command_timeout'),
+                                       (dict(hold_periods=0), 'hold_periods'),
                                        (dict(timeout_action='brake'), 'timeout_action')])
 def test_bad_drive_parameters_are_rejected_naming_the_field(kw, match):
     with pytest.raises(ValueError, match=match):

@@ -126,3 +126,19 @@ def test_undecodable_or_invalid_files_are_config_errors_naming_the_file(tmp_path
     path.write_bytes(content)
     with pytest.raises(ConfigError, match='garbage.yaml'):
         load_config(path)
+
+
+def test_the_realtime_overlay_applies_with_realtime_pacing_only_and_overrides_win():
+    from wip_control.core.config import REALTIME_OVERLAY
+    path = ROOT / 'config' / 'default.yaml'
+    lockstep = load_config(path, 'sequence_60s')
+    assert lockstep.overlays == ('sequence_60s',)
+    assert lockstep.plant.sim.control_period == 0.001
+    realtime = load_config(path, 'sequence_60s', ['plant.sim.pacing=realtime'])
+    assert realtime.overlays == ('sequence_60s', REALTIME_OVERLAY)
+    assert realtime.plant.sim.control_period == 0.002
+    assert realtime.adaptive_controller.adaptive.boundary_width == 0.016
+    assert realtime.command.profile == lockstep.command.profile  # the scenario still applies
+    chosen = load_config(path, None, ['plant.sim.pacing=realtime',
+                                      'plant.sim.control_period=0.001'])
+    assert chosen.plant.sim.control_period == 0.001  # an explicit override wins

@@ -82,7 +82,12 @@ def test_realtime_stats_overruns_age_and_percentiles():
         stats.tick(1e-4 * k, 20 * MS, 20 * MS)
     assert len(stats.late) <= 8  # bounded: the oldest half is dropped past the window
     lates = np.asarray(stats.late) * 1e6
-    assert stats.summary()['jitter_p99_us'] == round(float(np.percentile(lates, 99)), 1)
+    s = stats.summary()
+    assert s['jitter_p99_us'] == round(float(np.percentile(lates, 99)), 1)
+    # The maxima are over the whole run, not the window: the 3 ms tick and the 3 ms age were
+    # dropped from the lists but stay the maxima; ages in control periods (Tc = 2 ms).
+    assert s['jitter_max_us'] == 3000.0 and s['cmd_age_max_ms'] == 3.0
+    assert s['cmd_age_max_periods'] == 1.5
 
 
 def test_run_clock_and_summary():

@@ -156,6 +156,7 @@ class StackConfig:
     command: CommandConfig = field(default_factory=CommandConfig)
     scenario: str = ''
     source: str = ''
+    overlays: tuple[str, ...] = ()  # scenarios applied, in order (the realtime one included)
 
     def node(self, name: str) -> Any:
         return getattr(self, name)
@@ -461,6 +462,11 @@ def load_config(path: str | Path | None = None, scenario: str | None = None,
                 overrides: list[str] | tuple[str, ...] = (), strict: bool = True) -> StackConfig:
     """Resolved configuration: file sections, then the scenario overlay, then overrides.
 
+    When the resolved pacing is ``realtime`` and the file has a scenario named
+    :data:`REALTIME_OVERLAY`, that one is applied after the chosen scenario (and before the
+    overrides, which win): the period a realtime graph sustains differs from the lockstep one.
+    ``overlays`` of the result names what was applied.
+
     ``path=None`` gives the built-in defaults (the paper's values). ``strict=False`` ignores
     parameters no config dataclass defines (node-level ROS parameters such as the plant's
     ``autostart`` in a recorded run's parameters); values of known ones are still validated.
@@ -470,24 +476,43 @@ def load_config(path: str | Path | None = None, scenario: str | None = None,
     if path is not None:
         file_nodes, scenarios = read_sections(path)
         nodes.update(file_nodes)
+    applied = []
     if scenario:
         if scenario not in scenarios:
             raise ConfigError(f'unknown scenario {scenario!r} in {path} '
                               f'(available: {", ".join(sorted(scenarios)) or "none"})')
-        overlay = scenarios[scenario] or {}
-        for key, value in overlay.items():
-            if key == 'description':
-                continue
-            if key not in NODE_CONFIGS or not isinstance(value, dict):
-                raise ConfigError(f'scenario {scenario!r}: unknown node section {key!r}')
-            nodes[key].update(flatten_mapping(value))
-    for text in overrides:
-        node, param, value = parse_override(text)
-        nodes[node][param] = value
+        _overlay(nodes, scenario, scenarios[scenario])
+        applied.append(scenario)
+    parsed = [parse_override(text) for text in overrides]
+    pacing = nodes['plant'].get('sim.pacing', 'lockstep')
+    for node, name, value in parsed:
+        if (node, name) == ('plant', 'sim.pacing'):
+            pacing = value
+    if pacing == 'realtime' and REALTIME_OVERLAY in scenarios and scenario != REALTIME_OVERLAY:
+        _overlay(nodes, REALTIME_OVERLAY, scenarios[REALTIME_OVERLAY])
+        applied.append(REALTIME_OVERLAY)
+    for node, name, value in parsed:
+        nodes[node][name] = value
     built = {}
     for node, cls in NODE_CONFIGS.items():
         built[node] = build(cls, nodes[node], f'{node}.', strict)
-    return StackConfig(**built, scenario=scenario or '', source=str(path or ''))
+    return StackConfig(**built, scenario=scenario or '', source=str(path or ''),
+                       overlays=tuple(applied))
+
+
+#: The scenario applied on top of the others whenever the plant runs realtime pacing: the
+#: control period the machine sustains and what depends on it (e.g. the boundary widths).
+REALTIME_OVERLAY = 'realtime_pacing'
+
+
+def _overlay(nodes: dict[str, dict[str, Any]], name: str, overlay: Any) -> None:
+    """Apply scenario ``name`` (node sections of parameters) to ``nodes`` in place."""
+    for key, value in (overlay or {}).items():
+        if key == 'description':
+            continue
+        if key not in NODE_CONFIGS or not isinstance(value, dict):
+            raise ConfigError(f'scenario {name!r}: unknown node section {key!r}')
+        nodes[key].update(flatten_mapping(value))
 
 
 def params_document(cfg: StackConfig) -> dict[str, Any]:

@@ -130,31 +130,47 @@ class RealtimeStats:
         self.window = window
         self.late: list[float] = []
         self.age_ns: list[int] = []
+        self.period_ns = round(period * 1e9)
+        self.max_late = 0.0  # over the whole run (the lists keep a window)
+        self.max_age_ns = 0
 
     def tick(self, late: float, t_ns: int, command_ns: int | None) -> bool:
         """A tick ``late`` s after its due time at plant time ``t_ns`` (ns), applying the
         command stamped ``command_ns`` (ns; ``None``: no command yet). Returns whether it is an
         overrun."""
         self.late.append(late)
+        self.max_late = max(self.max_late, late)
         if command_ns is not None:
-            self.age_ns.append(t_ns - command_ns)
+            age = t_ns - command_ns
+            self.age_ns.append(age)
+            self.max_age_ns = max(self.max_age_ns, age)
         if len(self.late) > self.window:
             del self.late[:self.window // 2]
             del self.age_ns[:self.window // 2]
         return late > self.period
 
     def summary(self) -> dict[str, float]:
-        """Jitter p50/p99/max (us) and command age p50/max (ms) of the kept ticks, if any."""
+        """Jitter p50/p99 (us) and command age p50/p99 (ms, and control periods) of the kept
+        ticks, and their maxima over the whole run, if any.
+
+        The command age is plant time minus the stamp of the torque applied: one period is the
+        normal realtime delay (the torque of state k arrives during period k and is applied at
+        k + 1), each further period is a tick that held an older torque.
+        """
         out: dict[str, float] = {}
         if self.late:
             late = np.asarray(self.late) * 1e6
             out.update(jitter_p50_us=round(float(np.percentile(late, 50)), 1),
                        jitter_p99_us=round(float(np.percentile(late, 99)), 1),
-                       jitter_max_us=round(float(late.max()), 1))
+                       jitter_max_us=round(self.max_late * 1e6, 1))
         if self.age_ns:
             age = np.asarray(self.age_ns) * 1e-6
-            out.update(cmd_age_p50_ms=round(float(np.percentile(age, 50)), 3),
-                       cmd_age_max_ms=round(float(age.max()), 3))
+            period_ms = self.period_ns * 1e-6
+            p50, p99 = (float(np.percentile(age, q)) for q in (50, 99))
+            out.update(cmd_age_p50_ms=round(p50, 3), cmd_age_p99_ms=round(p99, 3),
+                       cmd_age_max_ms=round(self.max_age_ns * 1e-6, 3),
+                       cmd_age_p99_periods=round(p99 / period_ms, 1),
+                       cmd_age_max_periods=round(self.max_age_ns * 1e-6 / period_ms, 1))
         return out
 
 

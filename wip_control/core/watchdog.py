@@ -12,8 +12,8 @@
 
   A stale controller publishes nothing (it used to publish zero torque, which drops an inverted
   pendulum, and in lockstep stepped the plant with it): the plant's drives bridge the gap by
-  holding the last torque for ``drive.command_timeout`` and then run their balance loop
-  (:mod:`wip_sim.actuator`); in lockstep the plant waits and counts misses.
+  holding the last torque for ``drive.hold_periods`` control periods and then run their
+  balance loop (:mod:`wip_sim.actuator`); in lockstep the plant waits and counts misses.
 * :class:`CommandWatchdog` (the trajectory generator, sim time): ``cmd_vel`` older than
   ``timeout`` is stale (ramped to zero by the shaper).
 

@@ -238,8 +238,9 @@ class PlantNode(StackNode):
     def _log_drive_timeout(self) -> None:
         if self.sim.drive.timed_out:
             self.get_logger().error(
-                f'no fresh {WHEEL_TORQUE_CMD} for drive.command_timeout = '
-                f'{self.cfg.drive.command_timeout} s: drive watchdog, '
+                f'no fresh {WHEEL_TORQUE_CMD} for drive.hold_periods = '
+                f'{self.cfg.drive.hold_periods} periods ({ns_to_s(self.sim.drive.hold_ns):g} s):'
+                f' drive watchdog, '
                 f'{self.cfg.drive.timeout_action} torque')
         else:
             self.get_logger().info(f'{WHEEL_TORQUE_CMD} fresh again: drive watchdog cleared')
@@ -301,7 +302,7 @@ class PlantNode(StackNode):
                 stats
         if drive.timed_out and not self.finished:
             return diagnostics.ERROR, (f'drive watchdog: no fresh {WHEEL_TORQUE_CMD} for '
-                                       f'{self.cfg.drive.command_timeout} s, '
+                                       f'{self.cfg.drive.hold_periods} periods, '
                                        f'{self.cfg.drive.timeout_action} torque'), stats
         if self.finished:
             return diagnostics.OK, 'finished', stats

@@ -63,6 +63,7 @@ from wip_sim.simulator import PACING
 STOP_TIMEOUT = 5.0  # s per escalation stage (SIGINT -> SIGTERM -> SIGKILL), as ros2 launch
 DRAIN_TIMEOUT = 3.0  # s to receive the last messages after the plant ended
 MIN_STALL_TIMEOUT = 10.0  # s without a new state before the run counts as stalled
+EXIT_TIMEOUT = 20.0  # s for the plant to exit once it reported its end (it waits for acks)
 RECORDER_REPORT_PERIOD = 1.0  # s, the recorder's diagnostics_period (bringup keeps the default)
 
 
@@ -482,6 +483,7 @@ class _Run:
         cpu0, own0 = self.cpu_seconds(), time.process_time()
         last = dict(cpu0)
         count, last_change = 0, time.monotonic()
+        finished_at: float | None = None
         self.out(f'started: {steps + 1} states, {self.cfg.plant.sim.pacing} pacing')
         plant = self.group.processes[self.plant_proc]
         while plant.proc.poll() is None:
@@ -491,7 +493,12 @@ class _Run:
             # Sampled every pass (50 ms): the plant's CPU time is unreadable once it exited.
             last.update(self.cpu_seconds())
             n = collector.progress()
-            if n != count:
+            if collector.at_finish is not None:  # it reported its end and is exiting
+                finished_at = finished_at or time.monotonic()
+                if time.monotonic() - finished_at > EXIT_TIMEOUT:
+                    raise BringupError(f'the plant reported the end of its run but had not '
+                                       f'exited {EXIT_TIMEOUT:g} s later')
+            elif n != count:
                 count, last_change = n, time.monotonic()
             elif time.monotonic() - last_change > stall:
                 raise BringupError(f'run stalled: no new joint_states for {stall:g} s after '
