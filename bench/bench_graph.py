@@ -3,8 +3,9 @@
 Lockstep: control steps/s through the chain plant -> trajectory_generator -> reference_model ->
 adaptive_controller -> plant and the real-time factor of the paper scenario at Tc = 1 ms and
 2 ms, each beside the in-process sampled loop (``closed_loop.run_sampled``) of the same run, with
-variants: EventsExecutor vs SingleThreadedExecutor, subscription depth, /clock every step or
-every 10th, all nodes composed in one process. Realtime: period jitter p50/p99, overruns and
+variants: EventsExecutor vs SingleThreadedExecutor, subscription depth, /clock every step
+(default: every 10 ms of sim time), all nodes composed in one process, the recorder on. CPU per
+step is per process (user + system, from /proc), bringup's own process included. Realtime: period jitter p50/p99, overruns and
 command age at 500 Hz and 1 kHz.
 
 Each graph run is a ``wip-bringup`` child process on its own ROS domain (localhost discovery,
@@ -123,6 +124,12 @@ def main(argv: list[str] | None = None) -> int:
         by_name = dict((name, res) for name, res, _ in rows)
         plain = by_name.get('Tc 1 ms lockstep, events, depth 10', {})
         rec = by_name.get('Tc 1 ms lockstep, events + recorder', {})
+        composed = by_name.get('Tc 1 ms lockstep, composed (1 process)', {})
+        if 'steps_per_s' in rec and 'steps_per_s' in composed:
+            print(f'separate processes with the recorder: {rec["steps_per_s"]:.0f} steps/s = '
+                  f'{rec["steps_per_s"] / composed["steps_per_s"]:.2f} x the composed mode '
+                  f'({composed["steps_per_s"]:.0f} steps/s, no recorder), RTF '
+                  f'{rec["rtf"]:.2f}')
         if 'steps_per_s' in plain and 'steps_per_s' in rec:
             print(f'recorder: {100 * rec.get("recorder_cpu_share", 0.0):.0f} % of the graph\'s '
                   f'CPU; lockstep steps/s with / without recorder = '
