@@ -5,8 +5,8 @@ adaptive_controller -> plant and the real-time factor of the paper scenario at T
 2 ms, each beside the in-process sampled loop (``closed_loop.run_sampled``) of the same run, with
 variants: EventsExecutor vs SingleThreadedExecutor, subscription depth, /clock every step
 (default: every 10 ms of sim time), all nodes composed in one process, the recorder on. CPU per
-step is per process (user + system, from /proc), bringup's own process included. Realtime: period jitter p50/p99, overruns and
-command age at 500 Hz and 1 kHz.
+step is per process (user + system, from /proc), bringup's own process included. Realtime:
+period jitter p50/p99, overruns and command age at 500 Hz and 1 kHz.
 
 Each graph run is a ``wip-bringup`` child process on its own ROS domain (localhost discovery,
 no recording); its numbers come from the plant's final diagnostics (``summary.json``).
