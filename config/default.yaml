@@ -131,6 +131,8 @@
       theta_deadzone: 0.016
       theta_leakage: 0.01
       theta_max: 20.0
+      z_at_gain_jump: continuous      # algebraic gains never jump; a run-time gamma_z change
+                                      # is then bumpless (eta_l shifted, z continuous)
     geometry: {R: 0.5, d: 1.0}
     safety:
       torque_limit: 150.0     # [changed] N*m per wheel: K gives at most 0.25 K2 + 0.5 K1 = 140

@@ -97,6 +97,9 @@
       theta_deadzone: 0.0             # paper: no modification
       theta_leakage: 0.0
       theta_max: .inf
+      z_at_gain_jump: continuous      # [choice] at the LQR window restart (3 s) shift eta_l so
+                                      # that z stays continuous: the Lyapunov argument of eqs
+                                      # 51-58 needs it; 'jump' = z jumps by dLambda e (README)
     geometry: {R: 0.5, d: 1.0}
     safety:
       torque_limit: .inf      # [paper] "we do not consider any constraints on the input torques"

@@ -148,3 +148,52 @@ def test_initial_state_and_bad_parameters():
         AdaptiveParams(K=(1.0, 2.0, 3.0))
     with pytest.raises(ValueError, match=r'adaptive\.gamma_theta\[2\] must be finite and > 0'):
         AdaptiveParams(gamma_theta=(1.0, 1.0, 0.0, 1.0))
+
+
+def _sample(C_d, xi_d=(0.1, -0.02)):
+    return ReferenceSample(np.array(xi_d), np.zeros(2), np.zeros(2), np.diag([15.0, 15.0]),
+                           np.diag([5.0, 8.0]), np.asarray(C_d, dtype=float), np.zeros((2, 2)),
+                           np.zeros(2), np.zeros(2))
+
+
+@pytest.mark.parametrize('mode', ['continuous', 'jump'])
+def test_a_gain_jump_leaves_z_continuous_or_jumps_by_d_lambda_e(mode):
+    # Constant gains for 10 samples, then C_d jumps (a window restart): with 'continuous' z is
+    # the same just before and just after (up to one Euler step of its own dynamics); with
+    # 'jump' it changes by M_d^-1 dC_d e, as before the option existed.
+    p = AdaptiveParams(z_at_gain_jump=mode)
+    ctrl = AdaptiveController(p)
+    xi, xi_dot = np.array([0.4, 0.01]), np.array([0.0, 0.0])
+    dt = 1e-3
+    C0, C1 = np.diag([2.0, 3.0]), np.diag([30.0, 45.0])
+    zs = [ctrl.step(k * dt, xi, xi_dot, _sample(C0)).z.copy() for k in range(10)]
+    z_after = ctrl.step(10 * dt, xi, xi_dot, _sample(C1)).z
+    step = np.abs(zs[-1] - zs[-2])  # the change of z per sample without a jump
+    e = xi - np.array([0.1, -0.02])
+    d_lambda_e = np.linalg.inv(np.diag([15.0, 15.0])) @ (C1 - C0) @ e
+    if mode == 'continuous':
+        assert np.all(np.abs(z_after - zs[-1]) <= 2 * step + 1e-12)
+    else:
+        assert np.allclose(z_after - zs[-1], d_lambda_e + (zs[-1] - zs[-2]), atol=1e-9)
+    assert np.abs(d_lambda_e).max() > 100 * step.max()  # the jump is far above a normal step
+
+
+def test_with_constant_gains_both_gain_jump_options_are_bit_identical():
+    rng = np.random.default_rng(3)
+    a = AdaptiveController(AdaptiveParams(z_at_gain_jump='continuous'))
+    b = AdaptiveController(AdaptiveParams(z_at_gain_jump='jump'))
+    ref = _sample(np.diag([4.0, 6.0]))
+    for k in range(50):
+        xi, xi_dot = rng.normal(size=(2, 2)) * 0.1
+        oa, ob = a.step(k * 1e-3, xi, xi_dot, ref), b.step(k * 1e-3, xi, xi_dot, ref)
+        assert np.array_equal(oa.z, ob.z) and np.array_equal(oa.state_dot, ob.state_dot)
+
+
+def test_a_change_of_gamma_z_at_run_time_is_bumpless():
+    ctrl = AdaptiveController(AdaptiveParams())
+    xi, xi_dot = np.array([0.3, 0.02]), np.zeros(2)
+    ref = _sample(np.diag([4.0, 6.0]))
+    zs = [ctrl.step(k * 1e-3, xi, xi_dot, ref).z.copy() for k in range(5)]
+    ctrl.params = AdaptiveParams(gamma_z=(3.0, 3.0))  # what set_gains does
+    z_after = ctrl.step(5e-3, xi, xi_dot, ref).z
+    assert np.abs(z_after - zs[-1]).max() <= 2 * np.abs(zs[-1] - zs[-2]).max() + 1e-12

@@ -143,3 +143,21 @@ def test_hermite_table_matches_the_ode_solution_between_grid_points():
 def test_bad_lqr_parameters_are_rejected_naming_the_field(kwargs, match):
     with pytest.raises(ValueError, match=match):
         LQRParams(**kwargs)
+
+
+def test_window_index_changes_exactly_where_the_gains_jump():
+    restart = LQRReferenceModel(LQRParams(after_tf='restart'))
+    # The gains at tf belong to the first window; just after tf the table starts again.
+    assert restart.window_index(2.999) == restart.window_index(3.0) == 0
+    assert restart.window_index(3.001) == 1 and restart.window_index(6.0) == 2
+    jump = restart.damping_jump(3.0, 3.001)
+    C_end = restart.sample(3.0, (0, 0), (0, 0), (0, 0)).C_d
+    C_start = restart.sample(0.0, (0, 0), (0, 0), (0, 0)).C_d
+    assert np.allclose(jump, C_start - C_end, atol=1e-12) and np.abs(jump).max() > 1.0
+    assert restart.damping_jump(1.0, 1.001) is None
+    alg = LQRReferenceModel(LQRParams(after_tf='algebraic'))
+    P_inf, _ = algebraic_solution(LQRParams())
+    assert alg.damping_jump(3.0, 3.001)[0, 0] == pytest.approx(P_inf[2, 2])
+    assert alg.damping_jump(4.0, 4.001) is None
+    # P(tf) = 0: continued with zero gains nothing jumps.
+    assert LQRReferenceModel(LQRParams(after_tf='zero')).damping_jump(3.0, 3.001) is None

@@ -22,6 +22,16 @@ Symbols (``xi = [yaw, tilt]``, rad; all 2-vectors or 2x2):
   eq 53; eq 49 is garbled) ``sgn(z_i) [|xi_r_ddot|, |xi_dot| |xi_r_dot|, |xi| |xi_dot|, 1]``;
 * update ``Theta_hat_dot = Gamma_Theta^-1 Y^T z`` (eq 50).
 
+Gain jumps (``z_at_gain_jump``): where the reference model's gains jump (a restart of the LQR
+window, ``after_tf: restart``; the switch to the algebraic gains at ``tf``; a run-time change of
+``gamma_z``), ``Lambda`` jumps by ``dLambda``. The filter equation contains ``-Lambda_dot e``,
+whose distributional part at the jump is ``-dLambda e delta(t - t_j)``: integrated, it shifts
+``eta_l`` by ``-dLambda e`` and keeps ``z = e_dot + Lambda e + eta_l`` continuous
+(``'continuous'``, :func:`shift_eta_l`), as the Lyapunov function ``U1 = z^T M z / 2``
+(eqs 51-58) needs. ``'jump'`` drops it: ``eta_l`` is continuous and ``z`` jumps by
+``dLambda e`` (the behaviour before the option existed). The Lambda_dot terms cancel in
+``xi_r_ddot``, so the shift adds no impulse to the torque.
+
 ``tau`` is the input of eq 22, ``[tau1, -tau2]``. Remark 6: ``sgn`` may be replaced by
 ``tanh(z / eps)`` or ``sat(z / eps)``; ``eps`` is ``boundary_width``. Optional robustness
 modifications, all off in the paper configuration: a dead zone on the update (``|z| <
@@ -40,6 +50,7 @@ from wip_control.core.reference_model import ReferenceSample
 from wip_sim.fields import check_fields, param
 
 SWITCHING = ('sign', 'tanh', 'sat')
+GAIN_JUMP = ('continuous', 'jump')
 
 
 @dataclass(frozen=True)
@@ -67,6 +78,10 @@ class AdaptiveParams:
         ``-theta_leakage (Theta_hat - theta0)`` added to the update, 1/s (0: off).
     theta_max : float
         Upper bound of every ``Theta_hat`` element (inf: off).
+    z_at_gain_jump : str
+        Where the reference-model gains jump (LQR window restart): ``'continuous'`` shifts
+        ``eta_l`` so that ``z(t+) = z(t-)`` (the paper's Lyapunov argument needs a continuous
+        ``z``); ``'jump'`` keeps ``eta_l`` and lets ``z`` jump by ``dLambda e`` (old behaviour).
     """
 
     K: tuple[float, float] = param((40.0, 50.0), unit='N*m', length=2, lo=0.0, lo_open=True)
@@ -80,6 +95,7 @@ class AdaptiveParams:
     theta_deadzone: float = param(0.0, unit='rad/s', lo=0.0)
     theta_leakage: float = param(0.0, unit='1/s', lo=0.0)
     theta_max: float = param(math.inf, unit='1', lo=0.0, lo_open=True, inf='off')
+    z_at_gain_jump: str = param('continuous', unit='', choices=GAIN_JUMP)
 
     def __post_init__(self) -> None:
         check_fields(self, 'adaptive')
@@ -120,6 +136,29 @@ class AdaptiveOutput(NamedTuple):
 def initial_state(p: AdaptiveParams) -> np.ndarray:
     """``[Theta_hat(0), eta_l(0)] = [theta0, 0, 0]``."""
     return np.concatenate([np.asarray(p.theta0, dtype=float), np.zeros(2)])
+
+
+def lambda_of(ref: ReferenceSample, gamma_z: tuple[float, float]) -> tuple[float, ...]:
+    """``Lambda = M_d^-1 C_d - Gamma`` and ``Lambda_dot = M_d^-1 C_d_dot``, row-major: 8 floats
+    ``(L00, L01, L10, L11, Ld00, Ld01, Ld10, Ld11)``."""
+    (m00, m01), (m10, m11) = ref.M_d.tolist()
+    det = m00 * m11 - m01 * m10
+    i00, i01, i10, i11 = m11 / det, -m01 / det, -m10 / det, m00 / det
+    (c00, c01), (c10, c11) = ref.C_d.tolist()
+    (d00, d01), (d10, d11) = ref.C_d_dot.tolist()
+    g0, g1 = gamma_z
+    return (i00 * c00 + i01 * c10 - g0, i00 * c01 + i01 * c11,
+            i10 * c00 + i11 * c10, i10 * c01 + i11 * c11 - g1,
+            i00 * d00 + i01 * d10, i00 * d01 + i01 * d11,
+            i10 * d00 + i11 * d10, i10 * d01 + i11 * d11)
+
+
+def shift_eta_l(eta_l: tuple[float, float], d_lambda: tuple[float, float, float, float],
+                e: tuple[float, float]) -> tuple[float, float]:
+    """``eta_l - dLambda e``: the ``eta_l`` after a jump ``dLambda`` (row-major 2x2) of
+    ``Lambda`` at tracking error ``e``, so that ``z = e_dot + Lambda e + eta_l`` is unchanged."""
+    return (eta_l[0] - (d_lambda[0] * e[0] + d_lambda[1] * e[1]),
+            eta_l[1] - (d_lambda[2] * e[0] + d_lambda[3] * e[1]))
 
 
 def control_law(state: np.ndarray, xi: np.ndarray, xi_dot: np.ndarray, ref: ReferenceSample,
@@ -215,6 +254,11 @@ class AdaptiveController:
     The internal state advances by explicit Euler over the interval since the previous call,
     using the derivative computed then (the inputs are held over the period, as in the plant's
     zero-order hold). ``w_bar`` is estimated by a backward difference of ``z`` (eq 44).
+
+    With ``z_at_gain_jump='continuous'`` the change of ``Lambda`` between two samples that its
+    derivative does not explain, ``Lambda_k - (Lambda_{k-1} + dt Lambda_dot_{k-1})``, is treated
+    as a jump (:func:`shift_eta_l`): at a window restart that is the jump itself, with constant
+    gains it is exactly zero, on smooth time-varying gains it is O(dt^2) per sample.
     """
 
     def __init__(self, params: AdaptiveParams) -> None:
@@ -223,6 +267,7 @@ class AdaptiveController:
         self._t_prev: float | None = None
         self._dot_prev = np.zeros(STATE_SIZE)
         self._z_prev = np.zeros(2)
+        self._lambda_prev: tuple[float, ...] | None = None
         self.w_bar = np.zeros(2)
 
     def step(self, t: float, xi: np.ndarray, xi_dot: np.ndarray,
@@ -236,6 +281,16 @@ class AdaptiveController:
             self.state = self.state + dt * self._dot_prev
             if math.isfinite(self.params.theta_max):
                 self.state[THETA] = np.minimum(self.state[THETA], self.params.theta_max)
+        if self.params.z_at_gain_jump == 'continuous':
+            lam = lambda_of(ref, self.params.gamma_z)
+            prev = self._lambda_prev
+            if prev is not None:
+                jump = tuple(lam[i] - prev[i] - dt * prev[4 + i] for i in range(4))
+                if any(jump):
+                    e = (float(xi[0]) - float(ref.xi_d[0]), float(xi[1]) - float(ref.xi_d[1]))
+                    el = self.state[ETA_L]
+                    self.state[ETA_L] = shift_eta_l((float(el[0]), float(el[1])), jump, e)
+            self._lambda_prev = lam
         out = control_law(self.state, xi, xi_dot, ref, self.params)
         if dt > 0.0:
             self.w_bar = (out.z - self._z_prev) / dt + np.asarray(self.params.gamma_z) * out.z

@@ -217,6 +217,9 @@ def run_continuous(cfg: StackConfig, controller: str = 'adaptive',
 
     dt = p.sim.continuous_step or p.sim.control_period
     steps = int(round(p.sim.duration / dt))
+    keep_z = controller == 'adaptive' and acfg.adaptive.z_at_gain_jump == 'continuous'
+    Md_inv = np.linalg.inv(np.diag(cfg.reference_model.lqr.M_d))
+    eta_l_index = i_c + adaptive_core.ETA_L.start
     rows: list[SignalRow] = []
     fell = False
     t_start = time.perf_counter()
@@ -228,10 +231,30 @@ def run_continuous(cfg: StackConfig, controller: str = 'adaptive',
             fell = True
             break
         if k < steps:
+            if keep_z:
+                X = _shift_at_gain_jump(X, eta_l_index, lqr, Md_inv, t, t + dt, row)
             X = rk4_step(lambda tt, XX: evaluate(tt, XX)[0], t, X, dt)
     wall = time.perf_counter() - t_start
     return _finish(name or controller, controller, 'continuous', rows, fell, wall,
                    t_start - t_setup, steps)
+
+
+def _shift_at_gain_jump(X: np.ndarray, i_eta: int, lqr: LQRReferenceModel,
+                        Md_inv: np.ndarray, t_a: float, t_b: float, row: SignalRow
+                        ) -> np.ndarray:
+    """``X`` with ``eta_l`` shifted (:func:`~wip_control.core.adaptive.shift_eta_l`) if the
+    reference-model gains jump within the step ``(t_a, t_b]``; ``row`` is the signals at
+    ``t_a`` (its tracking error is used). Applied before the RK4 step, so only its first stage
+    (at ``t_a``, old gains) sees the shifted ``eta_l``."""
+    dC = lqr.damping_jump(t_a, t_b)
+    if dC is None:
+        return X
+    dL = (Md_inv @ dC).ravel()  # Gamma is constant: dLambda = M_d^-1 dC_d
+    e = (row.yaw - row.yaw_d, row.tilt - row.tilt_d)
+    X = X.copy()
+    X[i_eta:i_eta + 2] = adaptive_core.shift_eta_l((float(X[i_eta]), float(X[i_eta + 1])),
+                                                   tuple(dL.tolist()), e)
+    return X
 
 
 def run(cfg: StackConfig, controller: str = 'adaptive', mode: str = 'sampled',

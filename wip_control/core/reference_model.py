@@ -236,6 +236,28 @@ class LQRReferenceModel:
         return (h00 * self._vals[i] + h10 * self._ders[i] + h01 * self._vals[i + 1]
                 + h11 * self._ders[i + 1])
 
+    def window_index(self, t: float) -> int:
+        """Index of the stretch of smooth gains that ``t`` belongs to under the horizon policy:
+        it changes exactly where :meth:`gain_vector` jumps (a window restart, or the switch to
+        the algebraic gains at ``tf``; with ``after_tf='zero'`` the gains reach 0 continuously,
+        since ``P(tf) = 0``)."""
+        p = self.params
+        if p.horizon_mode != 'finite' or t <= p.tf or p.after_tf == 'zero':
+            return 0
+        if p.after_tf == 'algebraic':
+            return 1
+        r = math.fmod(t - p.t0, self._horizon)  # as in gain_vector
+        return int(round((t - p.t0 - r) / self._horizon))
+
+    def damping_jump(self, t_a: float, t_b: float) -> np.ndarray | None:
+        """Jump ``C_d(after) - C_d(before)`` (2x2) of the damping gain if a window boundary
+        lies between ``t_a`` and ``t_b`` (``window_index`` differs), else None."""
+        if self.window_index(t_a) == self.window_index(t_b):
+            return None
+        before = self._vals[-1][_CD]  # the end of a window
+        after = self._algebraic[_CD] if self.params.after_tf == 'algebraic' else self._vals[0][_CD]
+        return (after - before).reshape(2, 2)
+
     def sample(self, t: float, xi_d: Sequence[float], xi_d_dot: Sequence[float],
                xi_d_ddot: Sequence[float]) -> ReferenceSample:
         """Reference model at ``t`` for the desired ``xi_d`` and its derivatives (2-vectors:
