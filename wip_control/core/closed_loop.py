@@ -84,10 +84,15 @@ def _with_duration(cfg: StackConfig, duration: float | None) -> StackConfig:
 
 
 def _finish(name: str, controller: str, mode: str, rows: list[SignalRow], fell: bool,
-            wall: float, setup: float, steps: int) -> RunResult:
+            wall: float, setup: float, steps: int, boundary_width: float | None) -> RunResult:
     signals = signals_from_rows(rows)
-    return RunResult(name, controller, mode, signals, fell, compute_metrics(signals, fell),
-                     wall, setup, steps)
+    return RunResult(name, controller, mode, signals, fell,
+                     compute_metrics(signals, fell, boundary_width), wall, setup, steps)
+
+
+def _eps(cfg: StackConfig, controller: str) -> float | None:
+    """The adaptive controller's boundary width (for the per-channel ``z`` metrics)."""
+    return cfg.adaptive_controller.adaptive.boundary_width if controller == 'adaptive' else None
 
 
 def profile_command(cfg: StackConfig) -> CommandSource:
@@ -146,7 +151,7 @@ def run_sampled(cfg: StackConfig, controller: str = 'adaptive', duration: float 
             sim.step(out.tau_left, out.tau_right)
     wall = time.perf_counter() - t_start
     return _finish(name or controller, controller, 'sampled', rows, fell, wall,
-                   t_start - t_setup, steps)
+                   t_start - t_setup, steps, _eps(cfg, controller))
 
 
 def run_continuous(cfg: StackConfig, controller: str = 'adaptive',
@@ -236,7 +241,7 @@ def run_continuous(cfg: StackConfig, controller: str = 'adaptive',
             X = rk4_step(lambda tt, XX: evaluate(tt, XX)[0], t, X, dt)
     wall = time.perf_counter() - t_start
     return _finish(name or controller, controller, 'continuous', rows, fell, wall,
-                   t_start - t_setup, steps)
+                   t_start - t_setup, steps, _eps(cfg, controller))
 
 
 def _shift_at_gain_jump(X: np.ndarray, i_eta: int, lqr: LQRReferenceModel,

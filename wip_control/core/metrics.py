@@ -5,14 +5,20 @@ from a bag), so both report identical numbers for identical data.
 
 Definitions (SI units; ``None`` where a time is never reached):
 
-* ``yaw_error_final``: ``|yaw(T) - yaw_d(T)|`` at the last sample, rad;
+* ``yaw_error_final``: ``|yaw(T) - yaw_d(T)|`` at the last sample, rad (unsigned; kept);
+* ``yaw_error_final_signed``: ``yaw(T) - yaw_d(T)``, rad;
 * ``yaw_rms``: RMS of ``yaw - yaw_d`` over the run, rad;
-* ``tilt_rms``: RMS of the tilt ``alpha``, rad;
+* ``tilt_rms``: RMS of the tilt ``alpha`` itself (not a tracking error; kept), rad;
+* ``tilt_tracking_rms``: RMS of the tilt tracking error ``alpha - zeta3d``, rad;
 * ``v_final``: forward velocity at the last sample, m/s;
 * ``t_v_below_0p01``: first time ``|v| < 0.01`` m/s, s;
 * ``tau1_max``, ``tau2_max``: largest ``|tau1|`` (N*m) and ``|tau2|`` (N) applied;
 * ``t_z_converged``: first time after which ``max_i |z_i| < Z_TOL`` holds to the end, s
   (``None`` for controllers without ``z``);
+* ``t_z_yaw_in_layer``, ``t_z_tilt_in_layer``: per channel, first time after which
+  ``|z_i| < boundary_width`` (the ``eps`` of ``tanh(z/eps)``: inside the boundary layer) holds
+  to the end, s (``None`` without ``z``, without a width, or if it fails at the end);
+* ``boundary_width``: the ``eps`` used, rad/s (``None`` if not given);
 * ``fell``: the tilt passed the fall limit.
 """
 
@@ -25,7 +31,8 @@ import numpy as np
 
 Z_TOL = 0.01  # rad/s: "z reaches ~0"; several boundary-layer widths (eps = 3e-3) above zero.
 METRIC_KEYS = ('yaw_error_final', 'yaw_rms', 'tilt_rms', 'v_final', 't_v_below_0p01',
-               'tau1_max', 'tau2_max', 't_z_converged', 'fell')
+               'tau1_max', 'tau2_max', 't_z_converged', 'fell', 'yaw_error_final_signed',
+               'tilt_tracking_rms', 't_z_yaw_in_layer', 't_z_tilt_in_layer', 'boundary_width')
 
 
 def _first_time(t: np.ndarray, mask: np.ndarray) -> float | None:
@@ -41,9 +48,11 @@ def settled_time(t: np.ndarray, ok: np.ndarray) -> float | None:
     return float(t[0]) if bad.size == 0 else float(t[bad[-1] + 1])
 
 
-def compute_metrics(signals: dict[str, np.ndarray], fell: bool) -> dict[str, Any]:
-    """Metrics of one run from its signals (``t``, ``yaw``, ``yaw_d``, ``tilt``, ``v``,
-    ``tau1``, ``tau2``, ``z_yaw``, ``z_tilt``)."""
+def compute_metrics(signals: dict[str, np.ndarray], fell: bool,
+                    boundary_width: float | None = None) -> dict[str, Any]:
+    """Metrics of one run from its signals (``t``, ``yaw``, ``yaw_d``, ``tilt``, ``tilt_d``,
+    ``v``, ``tau1``, ``tau2``, ``z_yaw``, ``z_tilt``); ``boundary_width`` is the adaptive
+    controller's ``eps`` (rad/s) for the per-channel ``z`` times."""
     t = np.asarray(signals['t'], dtype=float)
     e_yaw = np.asarray(signals['yaw'], dtype=float) - np.asarray(signals['yaw_d'], dtype=float)
     tilt = np.asarray(signals['tilt'], dtype=float)
@@ -51,6 +60,12 @@ def compute_metrics(signals: dict[str, np.ndarray], fell: bool) -> dict[str, Any
     z = np.vstack([np.asarray(signals['z_yaw'], dtype=float),
                    np.asarray(signals['z_tilt'], dtype=float)])
     has_z = bool(np.all(np.isfinite(z)))
+    e_tilt = tilt - np.asarray(signals['tilt_d'], dtype=float)
+    eps = None if boundary_width is None else float(boundary_width)
+    in_layer = has_z and eps is not None and eps > 0.0
+
+    def layer_time(i: int) -> float | None:
+        return settled_time(t, np.abs(z[i]) < eps) if in_layer else None
 
     def rms(a: np.ndarray) -> float:
         return float(math.sqrt(float(np.mean(a * a))))
@@ -65,11 +80,23 @@ def compute_metrics(signals: dict[str, np.ndarray], fell: bool) -> dict[str, Any
         'tau2_max': float(np.max(np.abs(signals['tau2']))),
         't_z_converged': settled_time(t, np.max(np.abs(z), axis=0) < Z_TOL) if has_z else None,
         'fell': bool(fell),
+        'yaw_error_final_signed': float(e_yaw[-1]),
+        'tilt_tracking_rms': rms(e_tilt),
+        't_z_yaw_in_layer': layer_time(0),
+        't_z_tilt_in_layer': layer_time(1),
+        'boundary_width': eps,
     }
 
 
-HEADERS = ('run', 'yaw err(T) rad', 'yaw rms rad', 'tilt rms rad', 'v(T) m/s', 't|v|<0.01 s',
-           'max|tau1| Nm', 'max|tau2| N', 't z~0 s', 'fell')
+#: Table columns: (header, metric key). The yaw error at T is shown signed; ``tilt_rms`` is
+#: labelled as what it is (RMS of alpha), beside the tracking error RMS(alpha - zeta3d).
+COLUMNS = (('yaw err(T) rad', 'yaw_error_final_signed'), ('yaw rms rad', 'yaw_rms'),
+           ('alpha rms rad', 'tilt_rms'), ('alpha-zeta3d rms rad', 'tilt_tracking_rms'),
+           ('v(T) m/s', 'v_final'), ('t|v|<0.01 s', 't_v_below_0p01'),
+           ('max|tau1| Nm', 'tau1_max'), ('max|tau2| N', 'tau2_max'),
+           ('t z~0 s', 't_z_converged'), ('t |z_yaw|<eps s', 't_z_yaw_in_layer'),
+           ('t |z_tilt|<eps s', 't_z_tilt_in_layer'), ('fell', 'fell'))
+HEADERS = ('run',) + tuple(h for h, _ in COLUMNS)
 
 
 def _cell(v: Any) -> str:
@@ -83,7 +110,7 @@ def _cell(v: Any) -> str:
 
 
 def _rows(results: dict[str, dict[str, Any]]) -> list[list[str]]:
-    return [[name] + [_cell(m[k]) for k in METRIC_KEYS] for name, m in results.items()]
+    return [[name] + [_cell(m[k]) for _, k in COLUMNS] for name, m in results.items()]
 
 
 def format_table(results: dict[str, dict[str, Any]]) -> str:
@@ -98,6 +125,7 @@ def format_table(results: dict[str, dict[str, Any]]) -> str:
 
 def markdown_table(results: dict[str, dict[str, Any]]) -> str:
     """The same table in Markdown."""
-    lines = ['| ' + ' | '.join(HEADERS) + ' |', '|' + '---|' * len(HEADERS)]
+    cells = [h.replace('|', '\\|') for h in HEADERS]  # a bare '|' would split the column
+    lines = ['| ' + ' | '.join(cells) + ' |', '|' + '---|' * len(HEADERS)]
     lines += ['| ' + ' | '.join(r) + ' |' for r in _rows(results)]
     return '\n'.join(lines)

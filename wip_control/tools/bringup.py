@@ -583,7 +583,9 @@ def run(args: argparse.Namespace, out: Callable[[str], None] = print) -> RunRepo
         if report.steps:
             fell = report.plant.get('fell') == 'true' or bool(
                 np.any(np.abs(collected.signals['tilt']) > cfg.plant.sim.fall_tilt))
-            report.metrics = compute_metrics(collected.signals, fell)
+            eps = cfg.adaptive_controller.adaptive.boundary_width \
+                if np.all(np.isfinite(collected.signals['z_yaw'])) else None
+            report.metrics = compute_metrics(collected.signals, fell, eps)
         # Lockstep answers every state; in realtime a node that falls behind skips states.
         if report.ok and cfg.plant.sim.pacing == 'lockstep' and \
                 report.steps != cfg.plant.sim.steps + 1 and report.plant.get('fell') != 'true':

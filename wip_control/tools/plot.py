@@ -150,9 +150,11 @@ def main(argv: list[str] | None = None) -> int:
     metrics: dict[str, dict[str, Any]] = {}
     try:
         for name, bag in zip(names, args.bags):
-            signals, fell, _ = bag_signals(bag, args.config, skip_corrupt=args.skip_corrupt)
+            signals, fell, cfg = bag_signals(bag, args.config, skip_corrupt=args.skip_corrupt)
             runs[name] = signals
-            metrics[name] = compute_metrics(signals, fell)
+            eps = cfg.adaptive_controller.adaptive.boundary_width \
+                if np.all(np.isfinite(signals['z_yaw'])) else None
+            metrics[name] = compute_metrics(signals, fell, eps)
     except (BagError, ConfigError) as exc:
         print(f'wip-plot: {exc}', file=sys.stderr)
         return 2
