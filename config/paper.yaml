@@ -56,6 +56,9 @@
       sigma: 0.05             # [paper]
       Q_W: [1.0, 1.0]         # [choice] eq 79, identity
       w0_magnitude: 0.05      # [paper] "random variable with a magnitude of 0.05": +-0.05
+      w0_draw: signs          # [choice] +-w0_magnitude with random signs ('uniform': in (-w0, w0))
+      honn_inputs: eq73       # [paper] eq 73's z = [zeta2d, zeta2d_dot, s, v, zeta3d, zeta3d_dot]
+                              # (16 of 65 neurons active here; 'errors': all active, README)
       seed: 0                 # [choice] signs of the initial weights
       law: paper              # eq 74 as printed
       K_s: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # unused by the paper law

@@ -81,3 +81,40 @@ def test_initial_weights_are_seeded_with_the_printed_magnitude():
 def test_bad_agict_parameters_are_rejected_naming_the_field(kwargs, match):
     with pytest.raises(ValueError, match=match):
         AGICTParams(**kwargs)
+
+
+def _neuron_peaks(honn_inputs):
+    """max_t |s_i(z(t))| of every neuron along the paper scenario (5 s, sampled)."""
+    from wip_control.core.closed_loop import run_sampled
+    from wip_control.core.config import load_config, packaged_config
+    cfg = load_config(packaged_config('paper.yaml'),
+                      overrides=[f'trajectory_generator.agict.honn_inputs={honn_inputs}'])
+    sig = run_sampled(cfg, 'adaptive').signals
+    g = AGICT(cfg.trajectory_generator.agict)
+    peaks = np.zeros(g.params.neurons)
+    state = np.zeros(4 + g.params.neurons)
+    for k in range(0, len(sig['t']), 10):
+        state[0], state[1] = sig['tilt_d'][k], sig['tilt_rate_d'][k]
+        desired = DesiredForward(sig['x_d'][k], sig['v_d'][k], 0.0)
+        S = g.basis(g.honn_input(state, desired, sig['s'][k], sig['v'][k], sig['tilt'][k],
+                                 sig['tilt_rate'][k]))
+        peaks = np.maximum(peaks, np.abs(S))
+    return peaks
+
+
+def test_eq73_inputs_leave_most_neurons_dead_and_the_error_inputs_activate_all():
+    # With zeta2d = zeta2d_dot = 0 every monomial containing them is identically zero: 16 of
+    # the 65 eq-73 neurons are ever non-zero (4 linear, 10 quadratic, 2 cubic in s, v,
+    # zeta3d, zeta3d_dot). The 'errors' set has six inputs that all vary: all 65 are active.
+    paper = _neuron_peaks('eq73')
+    assert np.count_nonzero(paper) == 16
+    errors = _neuron_peaks('errors')
+    assert np.count_nonzero(errors) == 65 and errors.min() > 1e-12
+
+
+def test_uniform_initial_weights_are_inside_the_magnitude():
+    g = AGICT(AGICTParams(seed=4, w0_draw='uniform'))
+    g.reset(0.0, 0.084)
+    w = g.state[4:]
+    assert np.all(np.abs(w) < 0.05) and np.std(w) < 0.05 / np.sqrt(3) * 1.5
+    assert len(np.unique(np.abs(w))) == w.size  # not a sign pattern

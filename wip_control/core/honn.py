@@ -130,6 +130,15 @@ class HONNBasis:
 
 
 LAWS = ('paper', 'stabilized')
+#: HONN input sets: ``'eq73'`` is eq 73's ``[zeta2d, zeta2d_dot, s, v, zeta3d, zeta3d_dot]``;
+#: ``'errors'`` is ``[s - zeta2d, v - zeta2d_dot, zeta3d, zeta3d_dot, alpha, alpha_dot]``, six
+#: inputs that all vary whenever the vehicle moves or tilts (with eq 73's inputs and a constant
+#: zero command, every monomial containing ``zeta2d`` or ``zeta2d_dot`` is identically 0: only
+#: 16 of the paper's 65 neurons are ever non-zero).
+HONN_INPUTS = ('eq73', 'errors')
+#: Initial weights: ``'signs'`` is ``+-w0_magnitude`` with random signs; ``'uniform'`` a uniform
+#: draw in ``(-w0_magnitude, w0_magnitude)``.
+W0_DRAWS = ('signs', 'uniform')
 STABILIZED_STATE = ('x_err', 'v_err', 'tilt_d', 'tilt_rate_d', 'tilt', 'tilt_rate')
 
 
@@ -144,7 +153,11 @@ class AGICTParams:
     max_order : int
         Highest monomial order of the basis.
     input_scale : 6 floats
-        Divisors of ``z`` before the tanh (1 in the paper reading).
+        Divisors of ``z`` before the tanh (1 in the paper reading), in the order of the
+        selected ``honn_inputs``.
+    honn_inputs : str
+        HONN input set, one of :data:`HONN_INPUTS` (``'eq73'``: the paper's; ``'errors'``: a
+        basis whose neurons are all active).
     normalize : bool
         Divide ``S`` by ``sqrt(l)`` (Lemma 1's first bound).
     k1, k2 : float
@@ -156,9 +169,12 @@ class AGICTParams:
     Q_W : 2 floats
         Diagonal of ``Q_W`` in eq 79 (not given).
     w0_magnitude : float
-        Initial weights are ``+-w0_magnitude`` with random signs (paper: "magnitude of 0.05").
+        Size of the initial weights (paper: "a random variable with a magnitude of 0.05").
+    w0_draw : str
+        ``'signs'`` (``+-w0_magnitude``, random signs) or ``'uniform'`` (uniform in
+        ``(-w0_magnitude, w0_magnitude)``), :data:`W0_DRAWS`.
     seed : int
-        Seed of the initial-weight signs.
+        Seed of the initial-weight draw.
     law : str
         ``'paper'`` (eq 74) or ``'stabilized'``.
     K_s : 6 floats
@@ -200,6 +216,8 @@ class AGICTParams:
     sigma: float = param(0.05, unit='1', lo=0.0)
     Q_W: tuple[float, float] = param((1.0, 1.0), unit='1', length=2, lo=0.0, lo_open=True)
     w0_magnitude: float = param(0.05, unit='1', lo=0.0)
+    w0_draw: str = param('signs', unit='', choices=W0_DRAWS)
+    honn_inputs: str = param('eq73', unit='', choices=HONN_INPUTS)
     seed: int = param(0, unit='1')
     law: str = param('paper', unit='', choices=LAWS)
     K_s: tuple[float, ...] = param((0.0,) * 6, unit='rad/s^2 per x_s unit',
@@ -263,7 +281,10 @@ def initial_state(p: AGICTParams, s0: float, v0: float, tilt0: float = 0.0,
     plant's initial ``(s0, v0)`` (so ``phi_tilde(0) = 0``), weights ``+-w0_magnitude``, and a zero
     reference acceleration for the jerk-limited reference."""
     rng = np.random.default_rng(p.seed)
-    w0 = p.w0_magnitude * rng.choice((-1.0, 1.0), size=p.neurons)
+    if p.w0_draw == 'uniform':
+        w0 = rng.uniform(-p.w0_magnitude, p.w0_magnitude, size=p.neurons)
+    else:
+        w0 = p.w0_magnitude * rng.choice((-1.0, 1.0), size=p.neurons)
     extra = [0.0] if p.jerk_limited else []
     return np.concatenate([[tilt0, tilt_rate0, s0, v0], w0, extra])
 
@@ -308,8 +329,7 @@ class AGICT:
             return self._stabilized(state, desired, s, v, tilt, tilt_rate)
         tilt_d, tilt_rate_d, x_r, v_r = state[TILT_D], state[TILT_RATE_D], state[X_R], state[V_R]
         W = state[W_START:]
-        zin = np.array([desired.x_d, desired.v_d, s, v, tilt_d, tilt_rate_d])
-        S = self.basis(zin)
+        S = self.basis(self.honn_input(state, desired, s, v, tilt, tilt_rate))
         honn = float(W @ S)
         x_r_ddot = -p.k1 * (x_r - desired.x_d) - p.k2 * (v_r - desired.v_d) + desired.a_d
         linear = 0.0
@@ -327,6 +347,14 @@ class AGICT:
         state_dot = np.concatenate([[tilt_rate_d, acc, v_r, x_r_ddot], W_dot])
         return AGICTOutput(tilt_d, tilt_rate_d, acc, x_r, v_r, honn, linear,
                            float(np.linalg.norm(W)), state_dot)
+
+    def honn_input(self, state: np.ndarray, desired: DesiredForward, s: float, v: float,
+                   tilt: float, tilt_rate: float) -> np.ndarray:
+        """The HONN input ``z`` of the selected set (:data:`HONN_INPUTS`)."""
+        if self.params.honn_inputs == 'errors':
+            return np.array([s - desired.x_d, v - desired.v_d, state[TILT_D],
+                             state[TILT_RATE_D], tilt, tilt_rate])
+        return np.array([desired.x_d, desired.v_d, s, v, state[TILT_D], state[TILT_RATE_D]])
 
     def forward_reference(self, state: np.ndarray,
                           desired: DesiredForward) -> tuple[float, float]:
@@ -363,7 +391,7 @@ class AGICT:
         p = self.params
         tilt_d, tilt_rate_d, x_r, v_r = state[TILT_D], state[TILT_RATE_D], state[X_R], state[V_R]
         W = state[W_START:W_START + p.neurons]
-        S = self.basis(np.array([desired.x_d, desired.v_d, s, v, tilt_d, tilt_rate_d]))
+        S = self.basis(self.honn_input(state, desired, s, v, tilt, tilt_rate))
         honn = min(max(float(W @ S), -p.honn_limit), p.honn_limit)
         a_r, j_r = self.forward_reference(state, desired)
         xs = self.stabilized_state(state, a_r, j_r, s, v, tilt, tilt_rate)
