@@ -78,6 +78,10 @@
       tilt_limit: 0.05        # rad: holding it costs (d22/d23) M g L 0.05 = 88 N (132 N on the
                               # heaviest +-50 % plant) of the 400 N switching gain
       tilt_acc_limit: 0.5     # rad/s^2 (the linear term peaks near 0.3 in the 60 s sequence)
+      dob_bandwidth: 0.0      # forward-disturbance estimate off: with the nominal beta it halves
+                              # the nominal ripple but destabilises the beta = 5 m plants (README)
+      dob_length: 0.0         # observer beta (0: flat_length)
+      dob_limit: 0.5          # m/s^2
       honn_error_weights: [-0.316228, -3.697144, -6.077083, -9.119856, -50.830756, -21.92287]
                               # -P_s B_s of the design: the Lyapunov-consistent weight law
       x_err_limit: 0.5        # m: bounded position-error feedback (anti-windup after a push)

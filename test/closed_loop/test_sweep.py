@@ -128,3 +128,21 @@ def test_command_line_writes_json_markdown_and_png(tmp_path, capsys):
 def test_command_line_rejects_an_unknown_configuration(capsys):
     assert main(['--configuration', 'nonsense', '--quiet']) == 2
     assert 'unknown configuration' in capsys.readouterr().err
+
+
+def test_frozen_configuration_is_the_stabilized_stack_with_zero_adaptation_gains():
+    from wip_control.core.adaptive import AdaptiveController
+    from wip_control.core.reference_model import LQRReferenceModel
+    frozen = BUILT_IN['frozen'].load()
+    stab = BUILT_IN['stabilized'].load()
+    ap = frozen.adaptive_controller.adaptive
+    assert ap.gamma_theta == (float('inf'),) * 4
+    assert frozen.trajectory_generator.agict.gamma_w == 0.0
+    assert frozen.trajectory_generator.agict.dob_bandwidth == 0.0
+    assert frozen.reference_model == stab.reference_model and frozen.plant == stab.plant
+    # Far outside the boundary layer eq 50 would adapt: frozen, Theta_hat stays at theta0.
+    ctrl = AdaptiveController(ap)
+    ref = LQRReferenceModel(frozen.reference_model.lqr).sample(0.0, (0, 0), (0, 0), (0, 0))
+    for k in range(5):
+        out = ctrl.step(k * 1e-3, np.array([0.5, 0.1]), np.array([0.2, 0.0]), ref)
+    assert np.array_equal(out.theta_hat, np.asarray(ap.theta0))

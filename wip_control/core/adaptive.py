@@ -63,7 +63,8 @@ class AdaptiveParams:
         Diagonal of the switching gain ``K`` (eq 46), N*m. Paper: diag[40, 50].
     gamma_theta : 4 floats
         Diagonal of ``Gamma_Theta`` (eq 50). The paper prints ``diag[2, 2]`` for a 4-vector
-        ``Theta``; we use 2 for every element.
+        ``Theta``; we use 2 for every element. ``inf`` freezes that element (adaptation gain
+        ``Gamma_Theta^-1 = 0``).
     theta0 : 4 floats
         Initial ``Theta_hat``. Paper: [0.27, 0.28, 0.16, 0.25].
     gamma_z : (float, float)
@@ -86,7 +87,7 @@ class AdaptiveParams:
 
     K: tuple[float, float] = param((40.0, 50.0), unit='N*m', length=2, lo=0.0, lo_open=True)
     gamma_theta: tuple[float, float, float, float] = param(
-        (2.0, 2.0, 2.0, 2.0), unit='1', length=4, lo=0.0, lo_open=True)
+        (2.0, 2.0, 2.0, 2.0), unit='1', length=4, lo=0.0, lo_open=True, inf='frozen')
     theta0: tuple[float, float, float, float] = param(
         (0.27, 0.28, 0.16, 0.25), unit='1', length=4, lo=0.0)
     gamma_z: tuple[float, float] = param((0.5, 0.5), unit='1/s', length=2, lo=0.0, lo_open=True)

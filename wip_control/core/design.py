@@ -254,7 +254,7 @@ def _loop_functions(cfg: StackConfig, controller: str, theta_hat: np.ndarray | N
     l = ap_.neurons
     W = np.zeros(l) if weights is None else np.asarray(weights, dtype=float)
     zero_desired = DesiredForward(0.0, 0.0, 0.0)
-    gen = GENERATOR_STATES + (('a_r',) if ap_.jerk_limited else ())
+    gen = GENERATOR_STATES + ap_.extra_states
     n_g = len(gen)
     i_g = len(PLANT_STATES)
     i_c = i_g + n_g

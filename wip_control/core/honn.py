@@ -79,6 +79,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy.linalg import solve_continuous_lyapunov
 
+from wip_control.core.disturbance_observer import initial_observer_state, observer_rhs
 from wip_sim.fields import check_fields, param
 
 
@@ -164,6 +165,7 @@ class AGICTParams:
         Forward reference-model gains of eq 70, 1/s^2 and 1/s (not given in the paper).
     gamma_w : float
         ``Gamma_W = gamma_w I`` (eq 77). The paper prints ``diag[0.5, 1]`` for an l-vector.
+        0 freezes the weights at ``W0``.
     sigma : float
         Sigma modification (paper: 0.05).
     Q_W : 2 floats
@@ -204,6 +206,13 @@ class AGICTParams:
         Acceleration bound of the jerk-limited forward reference, m/s^2.
     ref_gains : 2 floats
         Velocity (1/s) and acceleration (1/s) gains of the jerk-limited forward reference.
+    dob_bandwidth : float
+        Bandwidth ``w`` of the forward-disturbance estimate of the stabilized law
+        (:mod:`wip_control.core.disturbance_observer`), rad/s (0: off; two more states).
+    dob_limit : float
+        Bound on the disturbance estimate the stabilized law uses, m/s^2.
+    dob_length : float
+        ``beta`` of the observer's model ``q = v + beta alpha_dot``, m (0: ``flat_length``).
     """
 
     neurons: int = param(65, unit='1', lo=1, hi=100000)
@@ -212,7 +221,7 @@ class AGICTParams:
     normalize: bool = param(False, unit='')
     k1: float = param(1.0, unit='1/s^2', lo=0.0, lo_open=True)
     k2: float = param(2.0, unit='1/s', lo=0.0, lo_open=True)
-    gamma_w: float = param(0.5, unit='1', lo=0.0, lo_open=True)
+    gamma_w: float = param(0.5, unit='1', lo=0.0)
     sigma: float = param(0.05, unit='1', lo=0.0)
     Q_W: tuple[float, float] = param((1.0, 1.0), unit='1', length=2, lo=0.0, lo_open=True)
     w0_magnitude: float = param(0.05, unit='1', lo=0.0)
@@ -234,9 +243,30 @@ class AGICTParams:
     ref_jerk_limit: float = param(math.inf, unit='m/s^3', lo=0.0, lo_open=True, inf='off')
     ref_accel_limit: float = param(0.5, unit='m/s^2', lo=0.0, lo_open=True)
     ref_gains: tuple[float, float] = param((2.0, 8.0), unit='1/s', length=2, lo=0.0, lo_open=True)
+    dob_bandwidth: float = param(0.0, unit='rad/s', lo=0.0)
+    dob_limit: float = param(0.5, unit='m/s^2', lo=0.0, lo_open=True)
+    dob_length: float = param(0.0, unit='m', lo=0.0)
 
     def __post_init__(self) -> None:
         check_fields(self, 'agict')
+        if self.observer and self.accel_to_tilt <= 0.0:
+            raise ValueError('agict.dob_bandwidth > 0 needs agict.accel_to_tilt > 0 (1/g)')
+
+    @property
+    def observer(self) -> bool:
+        """The stabilized law with the forward-disturbance estimate (two more states)."""
+        return self.law == 'stabilized' and self.dob_bandwidth > 0.0
+
+    @property
+    def observer_length(self) -> float:
+        """``beta`` of the observer model, m."""
+        return self.dob_length if self.dob_length > 0.0 else self.flat_length
+
+    @property
+    def extra_states(self) -> tuple[str, ...]:
+        """Names of the generator states after the weights."""
+        return ((('a_r',) if self.jerk_limited else ())
+                + (('q_hat', 'delta_hat') if self.observer else ()))
 
     @property
     def jerk_limited(self) -> bool:
@@ -286,6 +316,8 @@ def initial_state(p: AGICTParams, s0: float, v0: float, tilt0: float = 0.0,
     else:
         w0 = p.w0_magnitude * rng.choice((-1.0, 1.0), size=p.neurons)
     extra = [0.0] if p.jerk_limited else []
+    if p.observer:
+        extra += list(initial_observer_state(v0, tilt_rate0, p.observer_length))
     return np.concatenate([[tilt0, tilt_rate0, s0, v0], w0, extra])
 
 
@@ -365,7 +397,7 @@ class AGICT:
         if not p.jerk_limited:
             return (-p.k1 * (x_r - desired.x_d) - p.k2 * (v_r - desired.v_d) + desired.a_d,
                     0.0)
-        a_r = float(state[-1])
+        a_r = float(state[W_START + p.neurons])  # the first state after the weights
         e = desired.v_d - v_r
         j_max = p.ref_jerk_limit
         mag = min(p.ref_gains[0] * abs(e), math.sqrt(j_max * abs(e)), p.ref_accel_limit)
@@ -394,7 +426,19 @@ class AGICT:
         S = self.basis(self.honn_input(state, desired, s, v, tilt, tilt_rate))
         honn = min(max(float(W @ S), -p.honn_limit), p.honn_limit)
         a_r, j_r = self.forward_reference(state, desired)
-        xs = self.stabilized_state(state, a_r, j_r, s, v, tilt, tilt_rate)
+        obs_dot: list[float] = []
+        if p.observer:
+            i = W_START + p.neurons + (1 if p.jerk_limited else 0)
+            o = observer_rhs(float(state[i]), float(state[i + 1]), v, tilt, tilt_rate,
+                             1.0 / p.accel_to_tilt, p.observer_length, p.dob_bandwidth,
+                             p.dob_limit)
+            obs_dot = [o.q_hat_dot, o.delta_hat_dot]
+            # g alpha + delta follows a_r: the flat-output reference acceleration less delta.
+            clipped = abs(float(state[i + 1])) > p.dob_limit
+            a_t, j_t = a_r - o.delta, j_r - (0.0 if clipped else o.delta_hat_dot)
+        else:
+            a_t, j_t = a_r, j_r
+        xs = self.stabilized_state(state, a_t, j_t, s, v, tilt, tilt_rate)
         linear = -float(self._Ks @ xs)
         acc = linear + honn
         acc = min(max(acc, -p.tilt_acc_limit), p.tilt_acc_limit)
@@ -405,7 +449,7 @@ class AGICT:
             lower = -w * w * (tilt_d + p.tilt_limit) - damping
             acc = min(max(acc, lower), upper)
         W_dot = p.gamma_w * (S * float(self._c @ xs) - p.sigma * W)
-        extra = [j_r] if p.jerk_limited else []
+        extra = ([j_r] if p.jerk_limited else []) + obs_dot
         state_dot = np.concatenate([[tilt_rate_d, acc, v_r, a_r], W_dot, extra])
         return AGICTOutput(tilt_d, tilt_rate_d, acc, x_r, v_r, honn, linear,
                            float(np.linalg.norm(W)), state_dot)

@@ -92,6 +92,12 @@ BUILT_IN: dict[str, Configuration] = {
     'paper': Configuration('paper', 'paper.yaml', 'adaptive'),
     'baseline': Configuration('baseline', 'default.yaml', 'baseline'),
     'paper_baseline': Configuration('paper_baseline', 'paper.yaml', 'baseline'),
+    # The stabilized stack with every adaptation gain zero (Theta_hat, HONN weights and the
+    # forward-disturbance estimate frozen at their initial values): what adaptation earns.
+    'frozen': Configuration('frozen', 'default.yaml', 'adaptive', overrides=(
+        'adaptive_controller.adaptive.gamma_theta=[.inf, .inf, .inf, .inf]',
+        'trajectory_generator.agict.gamma_w=0.0',
+        'trajectory_generator.agict.dob_bandwidth=0.0')),
 }
 DEFAULT_CONFIGURATIONS = ('stabilized', 'paper', 'baseline')
 
