@@ -146,7 +146,7 @@ def test_initial_state_and_bad_parameters():
     assert list(initial_state(AdaptiveParams())) == [0.27, 0.28, 0.16, 0.25, 0.0, 0.0]
     with pytest.raises(ValueError, match=r'adaptive\.K must be a list of 2'):
         AdaptiveParams(K=(1.0, 2.0, 3.0))
-    with pytest.raises(ValueError, match=r'adaptive\.gamma_theta\[2\] must be finite and > 0'):
+    with pytest.raises(ValueError, match=r'adaptive\.gamma_theta\[2\] must be > 0 \(inf: frozen'):
         AdaptiveParams(gamma_theta=(1.0, 1.0, 0.0, 1.0))
 
 
