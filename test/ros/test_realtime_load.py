@@ -14,6 +14,7 @@ from __future__ import annotations
 from conftest import DEFAULT, load_json
 import pytest
 
+from wip_control.core.counters import OVERRUNS
 from wip_control.tools.cpuload import CpuLoad
 
 DURATION = 20.0  # s of sim time per run
@@ -31,7 +32,7 @@ def test_realtime_runs_beside_a_cpu_load_keep_the_vehicle_up(run_bringup, k, sce
     plant = summary['plant']
     print(f'run {k} ({scenario or "standstill"}): rtf {plant.get("rtf")}, command age p50 '
           f'{plant.get("cmd_age_p50_ms")} ms, p99 {plant.get("cmd_age_p99_ms")} ms, max '
-          f'{plant.get("cmd_age_max_ms")} ms, overruns {plant.get("overruns")}, drive watchdog '
+          f'{plant.get("cmd_age_max_ms")} ms, overruns {plant.get(OVERRUNS)}, drive watchdog '
           f'{plant.get("drive_timeouts")}; load workers CPU share {load.share:.2f}')
     assert load.alive_at_stop == 2 and min(load.cpu_s) > 0.0, load.cpu_s  # the load was there
     assert code == 0 and summary['ok'], out[-3000:]
