@@ -1,5 +1,6 @@
 """``wip-sweep``: seeded draws, metrics, and identical results on every backend (serial, local
-process pool, local Dask cluster). Tiny N and short runs: the full sweep is in the README."""
+process pool, local Dask cluster) and the same metrics on both engines (batch, scalar). Tiny N
+and short runs: the full sweep is in the README."""
 
 import json
 
@@ -10,10 +11,12 @@ from wip_control.tools.sweep import (
     _step_settling,
     build_specs,
     BUILT_IN,
+    Configuration,
     draw,
     execute,
     main,
     PARAMETERS,
+    plan,
     run_metrics,
     summarize,
     SweepSettings,
@@ -101,6 +104,59 @@ def test_local_dask_cluster_gives_the_serial_results(serial_results):
     assert _strip(execute(specs, 'dask', workers=2)) == _strip(serial)
 
 
+def test_local_dask_cluster_runs_batches_of_plants(serial_results):
+    pytest.importorskip('distributed')
+    specs, serial = serial_results
+    tasks, notes = plan(specs, 'batch', batch_size=2)
+    assert notes == [] and [len(t.specs) for t in tasks] == [2, 2]  # one task per batch
+    assert {t.specs[0].configuration for t in tasks} == {'stabilized', 'baseline'}
+    assert _strip(execute(specs, 'dask', workers=2, batch_size=2)) == _strip(serial)
+
+
+def _close(a, b, tol=1e-9):
+    """Same keys; floats within ``tol`` (relative to max(1, |a|)); everything else equal."""
+    assert a.keys() == b.keys()
+    for k in a:
+        if k == 'wall_time':
+            continue
+        x, y = a[k], b[k]
+        if isinstance(x, float) and isinstance(y, float):
+            assert (np.isnan(x) and np.isnan(y)) or abs(x - y) <= tol * max(1.0, abs(x)), k
+        elif isinstance(x, list):
+            assert len(x) == len(y) and all(
+                (u is None and v is None) or abs(u - v) <= tol for u, v in zip(x, y)), k
+        else:
+            assert x == y, k
+
+
+def test_batch_and_scalar_engines_give_the_same_metrics(serial_results):
+    specs, batched = serial_results
+    scalar = execute(specs, 'serial', engine='scalar')
+    assert len(scalar) == len(batched) == 4
+    for a, b in zip(scalar, batched):
+        _close(a, b)
+
+
+def test_a_configuration_the_batch_engine_does_not_implement_runs_on_the_scalar_engine(
+        monkeypatch, capsys):
+    from wip_control.core import batch
+    from wip_control.core.adaptive import AdaptiveParams
+    specs = build_specs(SweepSettings(runs=1, duration=0.05),
+                        [BUILT_IN['stabilized'], BUILT_IN['baseline']])
+    monkeypatch.setitem(batch.KNOWN_FIELDS, AdaptiveParams,
+                        batch.KNOWN_FIELDS[AdaptiveParams] - {'theta_max'})
+    tasks, notes = plan(specs, 'batch')
+    assert [t.engine for t in tasks] == ['scalar', 'batch']
+    assert len(notes) == 1 and "'stabilized' runs on the scalar engine" in notes[0]
+    assert 'adaptive_controller.adaptive.theta_max' in notes[0]
+    results = execute(specs, 'serial')
+    assert [r['configuration'] for r in results] == ['stabilized', 'baseline']
+    assert 'runs on the scalar engine' in capsys.readouterr().err
+    with pytest.raises(ValueError, match='engine must be'):
+        plan(specs, 'gpu')
+    assert Configuration('x', 'default.yaml').controller == 'adaptive'
+
+
 def test_summary_counts_successes_per_configuration(serial_results):
     _, results = serial_results
     s = summarize(results)
@@ -123,6 +179,16 @@ def test_command_line_writes_json_markdown_and_png(tmp_path, capsys):
     assert '| stabilized | 2/2 (100.0 %)' in md
     assert (out / 'sweep.png').stat().st_size > 10_000
     assert 'runs/s' in capsys.readouterr().out
+
+
+def test_command_line_scalar_engine_and_batch_size(tmp_path, capsys):
+    out = tmp_path / 'sweep'
+    assert main(['-n', '2', '--duration', '0.05', '--backend', 'serial', '--configuration',
+                 'stabilized', '--engine', 'scalar', '--out', str(out), '--quiet']) == 0
+    assert json.loads((out / 'sweep.json').read_text())['engine'] == 'scalar'
+    assert 'scalar engine' in capsys.readouterr().out
+    assert main(['-n', '1', '--batch-size', '-1', '--quiet']) == 2
+    assert '--batch-size must be >= 0' in capsys.readouterr().err
 
 
 def test_command_line_rejects_an_unknown_configuration(capsys):

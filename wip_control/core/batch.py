@@ -149,7 +149,12 @@ KNOWN_FIELDS: dict[type, frozenset[str]] = {
 _NOT_USED = frozenset({'plausibility'})
 
 
-def _unknown_fields(obj: object, path: str) -> list[str]:
+#: Sections the other controller's run does not read.
+_UNUSED_BY = {'adaptive': frozenset({'baseline_controller'}),
+              'baseline': frozenset({'adaptive_controller', 'reference_model'})}
+
+
+def _unknown_fields(obj: object, path: str, skip: frozenset[str] = frozenset()) -> list[str]:
     cls = type(obj)
     known = KNOWN_FIELDS.get(cls)
     if known is None:
@@ -159,7 +164,7 @@ def _unknown_fields(obj: object, path: str) -> list[str]:
         name = f'{path}.{f.name}' if path else f.name
         if f.name not in known:
             out.append(name)
-        elif f.name not in _NOT_USED:
+        elif f.name not in _NOT_USED and f.name not in skip:
             value = getattr(obj, f.name)
             if dataclasses.is_dataclass(value):
                 out.extend(_unknown_fields(value, name))
@@ -171,7 +176,7 @@ def check_supported(cfg: StackConfig, controller: str) -> None:
     :func:`~wip_control.core.closed_loop.run_sampled` does."""
     if controller not in CONTROLLERS:
         raise UnsupportedConfig(f'controller must be one of {CONTROLLERS}, got {controller!r}')
-    unknown = _unknown_fields(cfg, '')
+    unknown = _unknown_fields(cfg, '', _UNUSED_BY[controller])
     if unknown:
         raise UnsupportedConfig('the batch engine does not implement '
                                 + ', '.join(unknown) + ' (use the scalar engine)')

@@ -18,7 +18,14 @@ comes from one scenario source for all configurations, so all face the same task
 
 Runs execute serially, on a local process pool (all cores by default), or on a Dask cluster
 (``--scheduler ADDRESS``; ``--local-cluster N`` starts a local one, for tests and benchmarks).
-Each run returns only its metrics, see :func:`run_metrics`. Outputs: a table on stdout and
+Each run returns only its metrics, see :func:`run_metrics`.
+
+Engines (``--engine``): ``batch`` (the default) runs the plants of a configuration in batches
+on the compiled batch engine (:mod:`wip_control.core.batch`, equal to the scalar loop to
+rounding); each process-pool or Dask task is one batch (``--batch-size``). A configuration the
+batch engine does not implement falls back to the scalar engine, with a note on stderr saying
+why. ``scalar`` runs every plant with :func:`wip_control.core.closed_loop.run_sampled`, one
+task per run. Same metrics and success definitions in both. Outputs: a table on stdout and
 ``sweep.json`` (settings, every run with its seed and draws, summary), ``sweep.md`` and
 ``sweep.png`` (distributions) in ``--out``.
 """
@@ -39,6 +46,7 @@ from typing import Any
 
 import numpy as np
 
+from wip_control.core import batch as batch_engine
 from wip_control.core.closed_loop import run_sampled
 from wip_control.core.config import ConfigError, load_config, packaged_config, StackConfig
 from wip_control.core.metrics import settled_time
@@ -46,6 +54,7 @@ from wip_control.core.metrics import settled_time
 PARAMETERS = ('M', 'm', 'I_w', 'I_M')
 DISTURBANCE_CHANNELS = ('d_v1', 'd_v2', 'd_v3', 'd_alpha')
 BACKENDS = ('serial', 'processes', 'dask')
+ENGINES = ('batch', 'scalar')
 
 #: Tolerance bands of the settling times: |v - v_cmd| <= V_TOL (m/s), |omega - omega_cmd| <=
 #: W_TOL (rad/s): 20 % of the 0.5 m/s step and about 17 % of the 0.3 rad/s steps, above the
@@ -273,29 +282,100 @@ def run_metrics(signals: dict[str, np.ndarray], fell: bool, duration: float) -> 
     }
 
 
+def _record(spec: RunSpec, wall: float, metrics: dict[str, Any]) -> dict[str, Any]:
+    return {'index': spec.index, 'seed': spec.seed, 'configuration': spec.configuration,
+            'controller': spec.controller, 'factors': spec.factors, 'phases': spec.phases,
+            'wall_time': wall, **metrics}
+
+
 def execute_run(spec: RunSpec) -> dict[str, Any]:
-    """Run one spec (top level: picklable for process pools and Dask workers)."""
+    """Run one spec on the scalar engine (top level: picklable for process pools and Dask
+    workers)."""
     t0 = time.perf_counter()
     result = run_sampled(spec.cfg, spec.controller)
     metrics = run_metrics(result.signals, result.fell, spec.cfg.plant.sim.duration)
-    return {'index': spec.index, 'seed': spec.seed, 'configuration': spec.configuration,
-            'controller': spec.controller, 'factors': spec.factors, 'phases': spec.phases,
-            'wall_time': time.perf_counter() - t0, **metrics}
+    return _record(spec, time.perf_counter() - t0, metrics)
 
 
-def _serial(specs: list[RunSpec]) -> Iterator[dict[str, Any]]:
-    for spec in specs:
-        yield execute_run(spec)
+def execute_batch(specs: list[RunSpec]) -> list[dict[str, Any]]:
+    """Run the plants of ``specs`` (one controller) on the batch engine, one task; each
+    result as :func:`execute_run` gives it (``wall_time``: that plant's kernel and metrics)."""
+    if len({s.controller for s in specs}) > 1:
+        raise ValueError('a batch runs one controller')
+    out = []
+    runs = batch_engine.iter_runs([s.cfg for s in specs], specs[0].controller, metrics=False)
+    t0 = time.perf_counter()
+    for spec, result in zip(specs, runs):
+        metrics = run_metrics(result.signals, result.fell, spec.cfg.plant.sim.duration)
+        t1 = time.perf_counter()
+        out.append(_record(spec, t1 - t0, metrics))
+        t0 = t1
+    return out
 
 
-def _processes(specs: list[RunSpec], workers: int) -> Iterator[dict[str, Any]]:
+@dataclass(frozen=True)
+class Task:
+    """One unit of work for a worker: one spec (scalar engine) or a batch of specs."""
+
+    specs: tuple[RunSpec, ...]
+    engine: str
+
+
+def execute_task(task: Task) -> list[dict[str, Any]]:
+    """Run one task (top level: picklable for process pools and Dask workers)."""
+    if task.engine == 'batch':
+        return execute_batch(list(task.specs))
+    return [execute_run(s) for s in task.specs]
+
+
+def plan(specs: list[RunSpec], engine: str = 'batch', batch_size: int = 0,
+         workers: int = 1) -> tuple[list[Task], list[str]]:
+    """Tasks for ``specs`` and notes on what falls back to the scalar engine.
+
+    Batch engine: the specs of each configuration in batches of ``batch_size`` plants (0: about
+    four batches per worker, so that a cluster balances its load); a configuration the batch
+    engine does not implement runs on the scalar engine, and the notes say why.
+    """
+    if engine not in ENGINES:
+        raise ValueError(f'engine must be one of {ENGINES}, got {engine!r}')
+    if batch_size < 0:
+        raise ValueError(f'batch size must be >= 0, got {batch_size}')
+    if engine == 'scalar':
+        return [Task((s,), 'scalar') for s in specs], []
+    groups: dict[str, list[RunSpec]] = {}
+    for s in specs:
+        groups.setdefault(s.configuration, []).append(s)
+    tasks: list[Task] = []
+    notes: list[str] = []
+    for name, group in groups.items():
+        why = None
+        for s in group:
+            why = batch_engine.supported(s.cfg, s.controller)
+            if why is not None:
+                break
+        if why is not None:
+            notes.append(f'configuration {name!r} runs on the scalar engine: {why}')
+            tasks.extend(Task((s,), 'scalar') for s in group)
+            continue
+        size = batch_size or max(1, math.ceil(len(group) / (4 * max(1, workers))))
+        tasks.extend(Task(tuple(group[i:i + size]), 'batch')
+                     for i in range(0, len(group), size))
+    return tasks, notes
+
+
+def _serial(tasks: list[Task]) -> Iterator[dict[str, Any]]:
+    for task in tasks:
+        yield from execute_task(task)
+
+
+def _processes(tasks: list[Task], workers: int) -> Iterator[dict[str, Any]]:
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        futures = [pool.submit(execute_run, s) for s in specs]
+        futures = [pool.submit(execute_task, t) for t in tasks]
         for fut in as_completed(futures):
-            yield fut.result()
+            yield from fut.result()
 
 
-def _dask(specs: list[RunSpec], scheduler: str | None,
+def _dask(tasks: list[Task], scheduler: str | None,
           local_workers: int) -> Iterator[dict[str, Any]]:
     from distributed import as_completed as dask_completed
     from distributed import Client, LocalCluster
@@ -307,9 +387,9 @@ def _dask(specs: list[RunSpec], scheduler: str | None,
     else:
         client = Client(scheduler)
     try:
-        futures = client.map(execute_run, specs, pure=False)
+        futures = client.map(execute_task, tasks, pure=False)
         for fut in dask_completed(futures):
-            yield fut.result()
+            yield from fut.result()
     finally:
         client.close()
         if cluster is not None:
@@ -318,23 +398,29 @@ def _dask(specs: list[RunSpec], scheduler: str | None,
 
 def execute(specs: list[RunSpec], backend: str = 'processes', workers: int | None = None,
             scheduler: str | None = None,
-            progress: Callable[[int, int, dict[str, Any]], None] | None = None
-            ) -> list[dict[str, Any]]:
+            progress: Callable[[int, int, dict[str, Any]], None] | None = None,
+            engine: str = 'batch', batch_size: int = 0) -> list[dict[str, Any]]:
     """Run every spec on ``backend``; results sorted by (index, configuration order).
 
     ``workers``: process-pool size or the local Dask cluster's worker count (default: all
     cores). ``scheduler``: address of an existing Dask scheduler (backend 'dask'; None starts a
-    local cluster, closed afterwards).
+    local cluster, closed afterwards). ``engine``/``batch_size``: see :func:`plan` (what falls
+    back to the scalar engine is printed to stderr).
     """
     if backend not in BACKENDS:
         raise ValueError(f'backend must be one of {BACKENDS}, got {backend!r}')
     n = workers or os.cpu_count() or 1
+    tasks, notes = plan(specs, engine, batch_size, n)
+    for note in notes:
+        print(f'wip-sweep: {note}', file=sys.stderr, flush=True)
+    if backend != 'serial' and any(t.engine == 'batch' for t in tasks):
+        batch_engine.warm_up()  # compile once here; the workers load numba's cache
     if backend == 'serial':
-        it = _serial(specs)
+        it = _serial(tasks)
     elif backend == 'processes':
-        it = _processes(specs, n)
+        it = _processes(tasks, n)
     else:
-        it = _dask(specs, scheduler, n)
+        it = _dask(tasks, scheduler, n)
     results = []
     for done, res in enumerate(it, 1):
         results.append(res)
@@ -539,6 +625,11 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                     help='deterministic plants instead of draws: all masses and inertias '
                          'times each factor (with --fixed-phases: the scenario as is)')
     ap.add_argument('--backend', choices=BACKENDS, default='processes')
+    ap.add_argument('--engine', choices=ENGINES, default='batch',
+                    help='batch: compiled batch engine, one task per batch of plants (default); '
+                         'scalar: run_sampled, one task per run')
+    ap.add_argument('--batch-size', type=int, default=0,
+                    help='plants per batch task (default: about four batches per worker)')
     ap.add_argument('--workers', type=int, default=None,
                     help='process-pool size / local Dask workers (default: all cores)')
     ap.add_argument('--scheduler', default=None, metavar='ADDRESS',
@@ -566,6 +657,8 @@ def main(argv: list[str] | None = None) -> int:
         if len({c.name for c in confs}) != len(confs):
             raise ConfigError('configuration names must be unique')
         specs = build_specs(settings, confs)
+        if args.batch_size < 0:
+            raise ConfigError(f'--batch-size must be >= 0, got {args.batch_size}')
     except (ConfigError, ValueError) as exc:
         print(f'wip-sweep: {exc}', file=sys.stderr)
         return 2
@@ -574,7 +667,8 @@ def main(argv: list[str] | None = None) -> int:
     where = {'serial': '1 process', 'processes': f'{workers} processes',
              'dask': args.scheduler or f'local Dask cluster, {workers} workers'}[backend]
     print(f'wip-sweep: {len(specs)} runs ({settings.runs} plants x {len(confs)} '
-          f'configurations), +-{args.spread:g} %, seed {settings.seed}, on {where}', flush=True)
+          f'configurations), +-{args.spread:g} %, seed {settings.seed}, on {where}, '
+          f'{args.engine} engine', flush=True)
 
     def progress(done: int, total: int, r: dict[str, Any]) -> None:
         if not args.quiet:
@@ -583,7 +677,8 @@ def main(argv: list[str] | None = None) -> int:
                   f'{r["v_rms"]:.4f}, {r["wall_time"]:.1f} s', flush=True)
 
     t0 = time.perf_counter()
-    results = execute(specs, backend, workers, args.scheduler, progress)
+    results = execute(specs, backend, workers, args.scheduler, progress, args.engine,
+                      args.batch_size)
     wall = time.perf_counter() - t0
     summary = summarize(results)
     print(format_text(summary))
@@ -594,7 +689,7 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     doc = {'command': command, 'settings': settings.__dict__,
            'configurations': [c.__dict__ | {'overrides': list(c.overrides)} for c in confs],
-           'backend': backend, 'workers': workers, 'wall_time': wall,
+           'backend': backend, 'engine': args.engine, 'workers': workers, 'wall_time': wall,
            'runs_per_second': len(results) / wall, 'summary': summary, 'runs': results}
     (out / 'sweep.json').write_text(json.dumps(doc, indent=1, sort_keys=False) + '\n')
     (out / 'sweep.md').write_text(format_markdown(summary, settings, command, results))

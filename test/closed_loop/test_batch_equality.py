@@ -1,0 +1,90 @@
+"""The batch engine equals the scalar sampled loop: every recorded signal of every plant, for
+both configurations and both controllers; a fallen run stops while the others go on; a
+configuration the engine does not implement is refused.
+
+Plants are drawn as ``wip-sweep`` draws them (masses and inertias at +-50 %, random disturbance
+phases), 3 s each. Tolerance 1e-9 absolute on every signal (the brief's bound): the two engines
+differ only in rounding (BLAS dot products and NumPy's tanh/prod against plain loops and libm),
+~1e-16 relative per operation; the loop amplifies it to ~1e-12 over these runs (measured
+1.4e-12 on the paper scenario's tau1 at 5 s), far below 1e-9 and far above what a wrong term
+would give (a missing term of any of the equations moves the signals by >= 1e-6 in 3 s).
+"""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from wip_control.core import batch
+from wip_control.core.adaptive import AdaptiveParams
+from wip_control.core.closed_loop import run_sampled
+from wip_control.core.config import load_config, packaged_config
+from wip_control.core.signals import SIGNALS
+from wip_control.tools.sweep import build_specs, Configuration, SweepSettings
+
+TOL = 1e-9
+PLANTS = 3
+DURATION = 3.0
+
+# Each configuration with its own task: the paper's Section VI scenario for paper.yaml, the
+# 60 s sequence (its first 3 s: a 0.5 m/s step at t = 2 s through the shaper) for default.yaml.
+CASES = {'paper.yaml': ('paper.yaml', ''), 'default.yaml': ('default.yaml', 'sequence_60s')}
+
+
+def _specs(config: str, controller: str):
+    scen_config, scenario = CASES[config]
+    settings = SweepSettings(runs=PLANTS, spread=0.5, seed=13, scenario_config=scen_config,
+                             scenario=scenario, duration=DURATION)
+    return build_specs(settings, [Configuration('c', config, controller)])
+
+
+def _assert_equal(scalar, batched, label):
+    assert batched.fell == scalar.fell, label
+    for name in SIGNALS:
+        a, b = scalar.signals[name], batched.signals[name]
+        assert a.shape == b.shape, (label, name)
+        np.testing.assert_allclose(b, a, rtol=0.0, atol=TOL, equal_nan=True,
+                                   err_msg=f'{label}: {name}')
+    assert batched.metrics.keys() == scalar.metrics.keys()
+
+
+@pytest.mark.parametrize('controller', ['adaptive', 'baseline'])
+@pytest.mark.parametrize('config', ['paper.yaml', 'default.yaml'])
+def test_batch_run_equals_the_scalar_run_on_every_signal(config, controller):
+    specs = _specs(config, controller)
+    assert len({s.cfg.plant.vehicle for s in specs}) == PLANTS  # distinct plants
+    results = batch.run_batch([s.cfg for s in specs], controller)
+    assert len(results) == PLANTS
+    for spec, batched in zip(specs, results):
+        scalar = run_sampled(spec.cfg, controller)
+        assert len(scalar.signals['t']) == int(DURATION / 1e-3) + 1
+        _assert_equal(scalar, batched, f'{config} {controller} plant {spec.index}')
+
+
+def test_a_fallen_run_stops_and_the_next_plant_goes_on():
+    cfg = load_config(packaged_config('paper.yaml'))
+    upright = run_sampled(cfg, 'adaptive', duration=1.0)
+    # A fall limit at half the largest tilt of this run: that plant falls on the way.
+    limit = 0.5 * float(np.max(np.abs(upright.signals['tilt'])))
+    falling = replace(cfg, plant=replace(cfg.plant, sim=replace(cfg.plant.sim,
+                                                                fall_tilt=limit)))
+    first, second, third = batch.run_batch([cfg, falling, cfg], 'adaptive', duration=1.0)
+    scalar_fall = run_sampled(falling, 'adaptive', duration=1.0)
+    assert scalar_fall.fell and second.fell and not first.fell and not third.fell
+    assert len(second.signals['t']) < 1001
+    _assert_equal(scalar_fall, second, 'falling plant')
+    for name in SIGNALS:  # the plant after the fall is untouched by it
+        np.testing.assert_array_equal(third.signals[name], first.signals[name])
+
+
+def test_a_configuration_field_the_engine_does_not_know_is_refused(monkeypatch):
+    cfg = load_config(packaged_config('default.yaml'))
+    assert batch.supported(cfg, 'adaptive') is None
+    known = batch.KNOWN_FIELDS[AdaptiveParams] - {'theta_leakage'}
+    monkeypatch.setitem(batch.KNOWN_FIELDS, AdaptiveParams, known)
+    with pytest.raises(batch.UnsupportedConfig,
+                       match=r'adaptive_controller\.adaptive\.theta_leakage'):
+        batch.run_batch([cfg], 'adaptive', duration=0.01)
+    assert 'theta_leakage' in batch.supported(cfg, 'adaptive')
+    with pytest.raises(batch.UnsupportedConfig, match='controller must be'):
+        batch.check_supported(cfg, 'pid')
