@@ -426,21 +426,38 @@ def _lag(target, value, tc, limit):  # type: ignore[no-untyped-def]
 # ---------------------------------------------------------------------------------------------
 # core.honn: basis, paper law, stabilised law.
 
+def _factor_table(exponents: np.ndarray) -> np.ndarray:
+    """Per neuron the non-zero exponents of ``exponents`` (l x 6): row ``[count, j0, e0, j1,
+    e1, ...]``. ``HONNBasis`` multiplies all six ``t_j^e`` in column order; the factors with
+    ``e = 0`` are exactly 1.0, so leaving them out gives the same product, bit for bit."""
+    l, m = exponents.shape
+    out = np.zeros((l, 1 + 2 * m), dtype=np.int64)
+    for i in range(l):
+        nz = [j for j in range(m) if exponents[i, j] != 0]
+        out[i, 0] = len(nz)
+        for q, j in enumerate(nz):
+            out[i, 1 + 2 * q] = j
+            out[i, 2 + 2 * q] = exponents[i, j]
+    return out
+
+
 @_jit
 def _basis(z, ap, av, E, powers, S):  # type: ignore[no-untyped-def]
-    """``HONNBasis.__call__`` into ``S``."""
+    """``HONNBasis.__call__`` into ``S`` (``E``: :func:`_factor_table`)."""
     max_order = int(ap[A_MAX_ORDER])
     for j in range(6):
-        powers[0, j] = 1.0
-    for j in range(6):
         tj = math.tanh(z[j] / av[0, j])
+        powers[0, j] = 1.0
         for k in range(1, max_order + 1):
             powers[k, j] = powers[k - 1, j] * tj
     factor = ap[A_FACTOR]
     for i in range(S.shape[0]):
-        p = powers[E[i, 0], 0]
-        for j in range(1, 6):
-            p = p * powers[E[i, j], j]
+        count = E[i, 0]
+        p = 1.0
+        if count > 0:
+            p = powers[E[i, 2], E[i, 1]]
+            for q in range(1, count):
+                p = p * powers[E[i, 2 + 2 * q], E[i, 1 + 2 * q]]
         S[i] = factor * p
 
 
@@ -702,7 +719,8 @@ def _baseline_law(t, yaw, tilt, omega, tilt_rate, yaw_d, yaw_rate_d, yaw_acc_d, 
 @_jit
 def _run_plant(times, cmds, vp, dp, simp, x0, tp, ap, av, E, W0, lp, tables, cp, bp, bdp,
                kp, out):  # type: ignore[no-untyped-def]
-    """Rows of one run into ``out`` ((steps + 1, N_SIGNALS)); returns ``(rows, fell)``."""
+    """The signals of one run into ``out`` ((N_SIGNALS, steps + 1), in ``SIGNALS`` order, the
+    fields of ``step_signals``); returns ``(rows, fell)``."""
     steps = times.shape[0] - 1
     n = int(ap[A_L])
     # Simulator
@@ -836,17 +854,11 @@ def _run_plant(times, cmds, vp, dp, simp, x0, tp, ap, av, E, W0, lp, tables, cp,
             tl = _clamp(tl, -lim, lim)
             tr = _clamp(tr, -lim, lim)
         # step_signals
-        row = out[k]
-        for i in range(8):
-            row[1 + i] = x[i]
-        row[0] = t
-        row[9], row[10], row[11], row[12], row[13] = (yaw_d, yaw_rate_d, tilt_d, tilt_rate_d,
-                                                      tilt_acc_d)
-        row[14], row[15], row[16], row[17], row[18] = x_d, v_d, x_r, v_r, w_norm
-        row[19], row[20] = z0, z1
-        row[21], row[22], row[23], row[24] = th[0], th[1], th[2], th[3]
-        row[25], row[26], row[27], row[28] = tau1, tau2, tl, tr
-        row[29], row[30] = v_cmd, w_cmd
+        values = (t, x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], yaw_d, yaw_rate_d,
+                  tilt_d, tilt_rate_d, tilt_acc_d, x_d, v_d, x_r, v_r, w_norm, z0, z1, th[0],
+                  th[1], th[2], th[3], tau1, tau2, tl, tr, v_cmd, w_cmd)
+        for j in range(N_SIGNALS):
+            out[j, k] = values[j]
         rows = k + 1
         if failure or not abs(x[2]) <= simp[S_FALL_TILT]:
             fell = True
@@ -930,7 +942,7 @@ class _Cache:
             agict = AGICT(p)
             scalars, vectors = _pack_agict(p, agict)
             w0 = agict_initial_state(p, 0.0, 0.0)[4:4 + p.neurons].copy()
-            self.agict[p] = (scalars, vectors, agict.basis.exponents.astype(np.int64), w0)
+            self.agict[p] = (scalars, vectors, _factor_table(agict.basis.exponents), w0)
         return self.agict[p]
 
     def times_of(self, sim: SimParams) -> np.ndarray:
@@ -984,19 +996,15 @@ def iter_runs(cfgs: Iterable[StackConfig], controller: str = 'adaptive',
     engine does not implement.
     """
     cache = _Cache()
-    buffer = np.empty((0, N_SIGNALS))
     for i, cfg in enumerate(cfgs):
         t_setup = time.perf_counter()
         cfg = _with_duration(cfg, duration)
         packed = _pack(cfg, controller, cache, command)
-        rows_max = packed.times.shape[0]
-        if buffer.shape[0] < rows_max:
-            buffer = np.empty((rows_max, N_SIGNALS))
+        record = np.empty((N_SIGNALS, packed.times.shape[0]))
         t_start = time.perf_counter()
-        rows, fell = _run_plant(*packed.args(), buffer)
+        rows, fell = _run_plant(*packed.args(), record)
         wall = time.perf_counter() - t_start
-        data = buffer[:rows]
-        signals = {name: data[:, j].copy() for j, name in enumerate(SIGNALS)}
+        signals = {name: record[j, :rows] for j, name in enumerate(SIGNALS)}
         name = names[i] if names is not None else controller
         yield RunResult(name, controller, 'batch', signals, bool(fell),
                         compute_metrics(signals, bool(fell)) if metrics else {}, wall,
