@@ -334,9 +334,27 @@ def _accelerations(alpha, omega, v, alpha_dot, tau1, tau2, f0, f1, f2, vp):  # t
 
 
 @_jit
-def _state_derivative(y, tau1, tau2, t, dp, vp, out):  # type: ignore[no-untyped-def]
-    """:func:`wip_sim.model.state_derivative` with the disturbance at ``(t, y[yaw])``."""
-    f0, f1, f2 = _disturbance(t, y[0], dp)
+def _time_terms(t, dp):  # type: ignore[no-untyped-def]
+    """The time-dependent factors of :func:`_disturbance` at ``t``: ``a_i sin(w_i t + f_i)``."""
+    return (dp[1] * math.sin(dp[2] * t + dp[3]), dp[4] * math.sin(dp[5] * t + dp[6]),
+            dp[7] * math.sin(dp[8] * t + dp[9]), dp[10] * math.sin(dp[11] * t + dp[12]))
+
+
+@_jit
+def _state_derivative(y, tau1, tau2, terms, dp, vp, out):  # type: ignore[no-untyped-def]
+    """:func:`wip_sim.model.state_derivative` with the disturbance of
+    :func:`_disturbance` at the stage time (``terms``: :func:`_time_terms` there) and the
+    heading ``y[yaw]``. The products are those of the scalar expressions, so the values are the
+    same; ``cos``/``sin`` of the heading are computed once for the disturbance and the ground
+    velocity (the scalar code computes the same values twice)."""
+    cy = math.cos(y[0])
+    sy = math.sin(y[0])
+    if dp[0] == 0.0:
+        f0, f1, f2 = 0.0, 0.0, 0.0
+    else:
+        f0 = terms[0]
+        f1 = terms[1] * cy + terms[2] * sy
+        f2 = terms[3]
     omega_dot, v_dot, alpha_ddot = _accelerations(y[2], y[3], y[4], y[5], tau1, tau2, f0, f1,
                                                   f2, vp)
     out[0] = y[3]
@@ -345,13 +363,14 @@ def _state_derivative(y, tau1, tau2, t, dp, vp, out):  # type: ignore[no-untyped
     out[3] = omega_dot
     out[4] = v_dot
     out[5] = alpha_ddot
-    out[6] = y[4] * math.cos(y[0])
-    out[7] = y[4] * math.sin(y[0])
+    out[6] = y[4] * cy
+    out[7] = y[4] * sy
 
 
 @_jit
 def _plant_step(x, tau1, tau2, t, dt, substeps, vp, dp, work, out):  # type: ignore
-    """:func:`wip_sim.integrate.plant_step` (``work``: (5, 8) scratch; result in ``out``)."""
+    """:func:`wip_sim.integrate.plant_step` (``work``: (5, 8) scratch; result in ``out``).
+    The disturbance's time terms at the two middle stages (the same time) are computed once."""
     h = dt / substeps
     k1, k2, k3, k4, yy = work[0], work[1], work[2], work[3], work[4]
     for j in range(8):
@@ -359,16 +378,17 @@ def _plant_step(x, tau1, tau2, t, dt, substeps, vp, dp, work, out):  # type: ign
     for i in range(substeps):
         ts = t + i * h
         th = ts + 0.5 * h
-        _state_derivative(out, tau1, tau2, ts, dp, vp, k1)
+        terms_mid = _time_terms(th, dp)
+        _state_derivative(out, tau1, tau2, _time_terms(ts, dp), dp, vp, k1)
         for j in range(8):
             yy[j] = out[j] + 0.5 * h * k1[j]
-        _state_derivative(yy, tau1, tau2, th, dp, vp, k2)
+        _state_derivative(yy, tau1, tau2, terms_mid, dp, vp, k2)
         for j in range(8):
             yy[j] = out[j] + 0.5 * h * k2[j]
-        _state_derivative(yy, tau1, tau2, th, dp, vp, k3)
+        _state_derivative(yy, tau1, tau2, terms_mid, dp, vp, k3)
         for j in range(8):
             yy[j] = out[j] + h * k3[j]
-        _state_derivative(yy, tau1, tau2, ts + h, dp, vp, k4)
+        _state_derivative(yy, tau1, tau2, _time_terms(ts + h, dp), dp, vp, k4)
         for j in range(8):
             out[j] = out[j] + (h / 6.0) * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
 
