@@ -3,9 +3,12 @@ Riccati solve time, and the per-core cost of one control step. Prints, never ass
 
     .venv/bin/python bench/bench_inprocess.py [--repeat 3]
 
-The aim (issue 2): the 5 s scenario at Tc = 1 ms in under 0.1 s of loop time (>= 50x real
-time) after a Riccati solve under 50 ms. Times are the minimum over repeats (the machine is
-shared; the minimum is the least disturbed measurement).
+The aim (issues 2 and 13): the 5 s scenario at Tc = 1 ms in under 0.1 s of loop time (>= 50x
+real time) after a Riccati solve under 50 ms. The ``batch`` rows run the same sampled loop on
+the compiled batch engine (``wip_control.core.batch``, N = 1): loop time as for
+``run_sampled`` (the kernel, recording included; set-up and metrics excluded), and ``call``:
+the whole ``run_batch`` call (Riccati solve, packing, kernel, metrics). Times are the minimum
+over repeats (the machine is shared; the minimum is the least disturbed measurement).
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import timeit
 
 import numpy as np
 
+from wip_control.core import batch
 from wip_control.core.closed_loop import run_continuous, run_sampled
 from wip_control.core.config import load_config, packaged_config
 from wip_control.core.reference_model import LQRReferenceModel
@@ -50,6 +54,24 @@ def main() -> None:
             print(f'{controller:8s} {form:10s}: {steps} steps in {w:.3f} s loop time = '
                   f'{steps / w:8.0f} steps/s, real-time factor {duration / w:6.1f}x '
                   f'(aim 50x: {duration / w / 50:.2f} of it)')
+
+    t0 = time.perf_counter()
+    batch.warm_up()
+    print(f'batch engine: numba kernel {"compiled" if batch.COMPILED else "NOT compiled"}, '
+          f'warm-up (compile or cache load) {time.perf_counter() - t0:.1f} s')
+    for controller in ('adaptive', 'baseline'):
+        walls, calls = [], []
+        for _ in range(args.repeat):
+            t0 = time.perf_counter()
+            result = batch.run_batch([cfg], controller)[0]
+            calls.append(time.perf_counter() - t0)
+            walls.append(result.wall_time)
+        steps = int(round(duration / cfg.plant.sim.control_period))
+        w, c = min(walls), min(calls)
+        print(f'{controller:8s} {"batch":10s}: {steps} steps in {w:.4f} s loop time = '
+              f'{steps / w:8.0f} steps/s, real-time factor {duration / w:6.1f}x '
+              f'(aim 50x: {duration / w / 50:.2f} of it); call {c:.3f} s: '
+              f'{duration / c:.1f}x')
 
     # Per-core cost of one sampled step (what each node computes per message).
     p = cfg.plant

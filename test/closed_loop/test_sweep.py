@@ -154,6 +154,9 @@ def test_a_configuration_the_batch_engine_does_not_implement_runs_on_the_scalar_
     assert 'runs on the scalar engine' in capsys.readouterr().err
     with pytest.raises(ValueError, match='engine must be'):
         plan(specs, 'gpu')
+    monkeypatch.setattr(batch, 'COMPILED', False)  # no numba: the scalar engine is faster
+    tasks, notes = plan(specs, 'batch')
+    assert [t.engine for t in tasks] == ['scalar', 'scalar'] and 'numba' in notes[0]
     assert Configuration('x', 'default.yaml').controller == 'adaptive'
 
 

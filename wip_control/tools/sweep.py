@@ -342,6 +342,10 @@ def plan(specs: list[RunSpec], engine: str = 'batch', batch_size: int = 0,
         raise ValueError(f'batch size must be >= 0, got {batch_size}')
     if engine == 'scalar':
         return [Task((s,), 'scalar') for s in specs], []
+    if not batch_engine.COMPILED:
+        return [Task((s,), 'scalar') for s in specs], [
+            'numba is not installed: the batch engine would run as Python, slower than the '
+            'scalar engine; every run uses the scalar engine']
     groups: dict[str, list[RunSpec]] = {}
     for s in specs:
         groups.setdefault(s.configuration, []).append(s)
