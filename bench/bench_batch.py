@@ -5,6 +5,7 @@ distributions on the plants both engines run. Prints, never asserts.
     .venv/bin/python bench/bench_batch.py                  # everything (~10-20 min loaded)
     .venv/bin/python bench/bench_batch.py --quick          # the series only, short runs
     .venv/bin/python bench/bench_batch.py --runs 1000 --compare 50 --workers 2
+    .venv/bin/python bench/bench_batch.py --no-series --runs 20 --compare 20   # the comparison
 
 Workload: ``wip-sweep``'s stabilised configuration (``config/default.yaml``, adaptive) on the
 ``sequence_60s`` scenario, plants drawn as ``wip-sweep`` draws them (``--spread``, default
@@ -114,6 +115,7 @@ def compare(batched: list[dict[str, Any]], scalar: list[dict[str, Any]]) -> None
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--quick', action='store_true', help='the cost series only, T = 2 s')
+    ap.add_argument('--no-series', action='store_true', help='skip the cost series')
     ap.add_argument('--series-duration', type=float, default=5.0)
     ap.add_argument('--scalar-max', type=int, default=100,
                     help='largest N the scalar engine runs in the series')
@@ -130,8 +132,9 @@ def main() -> int:
     batch.warm_up()
     print(f'bench_batch: numba kernel {"compiled" if batch.COMPILED else "NOT compiled"}, '
           f'warm-up (compile or cache load) {time.perf_counter() - t0:.1f} s; {load()}')
-    series([1, 10, 100, 1000], 2.0 if args.quick else args.series_duration, args.scalar_max,
-           args.spread, args.seed)
+    if not args.no_series:
+        series([1, 10, 100, 1000], 2.0 if args.quick else args.series_duration,
+               args.scalar_max, args.spread, args.seed)
     if args.quick:
         return 0
 

@@ -1,7 +1,7 @@
 """In-process paper scenario: steps/s and real-time factor of both closed-loop forms, the
 Riccati solve time, and the per-core cost of one control step. Prints, never asserts.
 
-    .venv/bin/python bench/bench_inprocess.py [--repeat 3]
+    .venv/bin/python bench/bench_inprocess.py [--repeat 3] [--batch-only]
 
 The aim (issues 2 and 13): the 5 s scenario at Tc = 1 ms in under 0.1 s of loop time (>= 50x
 real time) after a Riccati solve under 50 ms. The ``batch`` rows run the same sampled loop on
@@ -34,6 +34,8 @@ from wip_sim.simulator import Simulator
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--repeat', type=int, default=3)
+    ap.add_argument('--batch-only', action='store_true',
+                    help='only the batch engine rows (the scalar ones take minutes under load)')
     args = ap.parse_args()
     cfg = load_config(packaged_config('paper.yaml'))
     duration = cfg.plant.sim.duration
@@ -46,7 +48,7 @@ def main() -> None:
     print(f'Riccati + feed-forward solve and table (3 s horizon, 1 ms grid): '
           f'{min(solve) * 1e3:.1f} ms (aim < 50 ms)')
 
-    for controller in ('adaptive', 'baseline'):
+    for controller in ('adaptive', 'baseline') if not args.batch_only else ():
         for form, fn in (('sampled', run_sampled), ('continuous', run_continuous)):
             walls = [fn(cfg, controller).wall_time for _ in range(args.repeat)]
             steps = int(round(duration / cfg.plant.sim.control_period))
@@ -73,6 +75,8 @@ def main() -> None:
               f'(aim 50x: {duration / w / 50:.2f} of it); call {c:.3f} s: '
               f'{duration / c:.1f}x')
 
+    if args.batch_only:
+        return
     # Per-core cost of one sampled step (what each node computes per message).
     p = cfg.plant
     sim = Simulator(p.vehicle, p.disturbance, p.initial, p.sim)

@@ -88,3 +88,13 @@ def test_a_configuration_field_the_engine_does_not_know_is_refused(monkeypatch):
     assert 'theta_leakage' in batch.supported(cfg, 'adaptive')
     with pytest.raises(batch.UnsupportedConfig, match='controller must be'):
         batch.check_supported(cfg, 'pid')
+
+
+@pytest.mark.parametrize('interpolation', ['step', 'linear'])
+def test_the_vectorised_command_profile_equals_the_profile(interpolation):
+    from wip_control.core.commands import CommandProfile
+    profile = CommandProfile(times=(0.5, 2.0, 2.5), v=(0.1, -0.4, 0.3), omega=(0.0, 0.2, -0.1),
+                             interpolation=interpolation)
+    t = np.arange(0, 4001) / 1e3
+    expected = np.array([profile(float(x)) for x in t])
+    np.testing.assert_array_equal(batch.profile_series(profile, t), expected)

@@ -937,9 +937,24 @@ class _Packed:
 
 
 def _times(sim: SimParams) -> np.ndarray:
-    """``Simulator.t`` at every step: ``ns_to_s(k * period_ns)``."""
-    period = sim.period_ns
-    return np.array([ns_to_s(k * period) for k in range(sim.steps + 1)])
+    """``Simulator.t`` at every step: ``ns_to_s(k * period_ns)`` (integer nanoseconds, exact
+    in float64 below 2^53 ns, then one correctly rounded division, as ``ns_to_s`` does)."""
+    ns = np.arange(sim.steps + 1, dtype=np.int64) * sim.period_ns
+    if sim.steps * sim.period_ns >= 2 ** 53:  # pragma: no cover - 104 days of simulation
+        return np.array([ns_to_s(int(k)) for k in ns])
+    return ns.astype(np.float64) / 1e9
+
+
+def profile_series(profile: CommandProfile, t: np.ndarray) -> np.ndarray:
+    """``[profile(t_k)]`` for every ``t_k`` ((n, 2)): the profile's rule, vectorised ('step':
+    the last listed time ``<= t``, the first one before it; 'linear': ``np.interp``)."""
+    times = np.asarray(profile.times, dtype=float)
+    v = np.asarray(profile.v, dtype=float)
+    w = np.asarray(profile.omega, dtype=float)
+    if profile.interpolation == 'linear':
+        return np.column_stack([np.interp(t, times, v), np.interp(t, times, w)])
+    i = np.maximum(np.searchsorted(times, t, side='right') - 1, 0)
+    return np.column_stack([v[i], w[i]])
 
 
 class _Cache:
@@ -976,8 +991,7 @@ class _Cache:
             return np.array([command(k, float(t)) for k, t in enumerate(times)], dtype=float)
         key = (cfg.command.profile, cfg.plant.sim)
         if key not in self.cmds:
-            profile = cfg.command.profile
-            self.cmds[key] = np.array([profile(float(t)) for t in times], dtype=float)
+            self.cmds[key] = profile_series(cfg.command.profile, times)
         return self.cmds[key]
 
 
@@ -985,7 +999,10 @@ def _pack(cfg: StackConfig, controller: str, cache: _Cache,
           command: CommandSource | None) -> _Packed:
     check_supported(cfg, controller)
     p = cfg.plant
-    lqr, tables = cache.lqr_of(cfg.reference_model.lqr)
+    if controller == 'adaptive':
+        lqr, tables = cache.lqr_of(cfg.reference_model.lqr)
+    else:  # run_sampled builds no reference model for the baseline
+        lqr, tables = np.zeros(len(LQR_P)), np.zeros((4, 2, 20))
     scalars, vectors, exponents, w0 = cache.agict_of(cfg.trajectory_generator.agict)
     bp, bdp = _pack_baseline(cfg.baseline_controller.baseline)
     return _Packed(
