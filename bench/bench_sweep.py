@@ -17,11 +17,12 @@ import time
 from wip_control.tools.sweep import build_specs, BUILT_IN, execute, SweepSettings
 
 
-def timed(runs: int, duration: float, backend: str, workers: int | None) -> float:
+def timed(runs: int, duration: float, backend: str, workers: int | None,
+          engine: str) -> float:
     settings = SweepSettings(runs=runs, spread=0.5, seed=1, duration=duration)
     specs = build_specs(settings, [BUILT_IN['stabilized']])
     t0 = time.perf_counter()
-    results = execute(specs, backend, workers)
+    results = execute(specs, backend, workers, engine=engine)
     wall = time.perf_counter() - t0
     assert len(results) == runs
     return wall
@@ -38,16 +39,19 @@ def main() -> int:
     ap.add_argument('--runs', type=int, default=8)
     ap.add_argument('--duration', type=float, default=5.0)
     ap.add_argument('--quick', action='store_true', help='backends only, no scaling series')
+    ap.add_argument('--engine', choices=('scalar', 'batch'), default='scalar',
+                    help="scalar (the README's numbers; bench_batch.py measures the batch one)")
     args = ap.parse_args()
+    e = args.engine
     cores = os.cpu_count() or 1
     n, T = args.runs, args.duration
-    print(f'bench_sweep: {cores} cores, stabilized configuration, Tc = 1 ms')
-    serial = timed(n, T, 'serial', 1)
+    print(f'bench_sweep: {cores} cores, stabilized configuration, Tc = 1 ms, {e} engine')
+    serial = timed(n, T, 'serial', 1, e)
     print(line('serial (1 process)', n, T, serial, None))
-    pool = timed(n, T, 'processes', cores)
+    pool = timed(n, T, 'processes', cores, e)
     print(line(f'process pool ({cores} workers)', n, T, pool, serial))
     try:
-        dask = timed(n, T, 'dask', cores)
+        dask = timed(n, T, 'dask', cores, e)
         print(line(f'local Dask cluster ({cores} workers)', n, T, dask, serial)
               + '  (includes cluster start/stop)')
     except ImportError:
@@ -56,10 +60,10 @@ def main() -> int:
         return 0
     print('cost vs N (process pool):')
     for runs in (cores, 2 * cores, 4 * cores):
-        print(line('  process pool', runs, T, timed(runs, T, 'processes', cores), None))
+        print(line('  process pool', runs, T, timed(runs, T, 'processes', cores, e), None))
     print('cost vs scenario length (serial, one run):')
     for duration in (T / 2, T, 2 * T, 4 * T):
-        print(line('  serial', 1, duration, timed(1, duration, 'serial', 1), None))
+        print(line('  serial', 1, duration, timed(1, duration, 'serial', 1, e), None))
     return 0
 
 
