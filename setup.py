@@ -64,9 +64,11 @@ setup(
     license='Apache-2.0',
     tests_require=['pytest'],
     entry_points={
+        # The ROS executables go through wip_control.tools.entry (a stop signal while the
+        # node is still importing ends it quietly); the console tools run their target.
         'console_scripts': [
-            f'{name} = {target}'
-            for name, target in {**ROS_EXECUTABLES, **CLI_TOOLS}.items()
+            *(f'{name} = wip_control.tools.entry:{name}' for name in ROS_EXECUTABLES),
+            *(f'{name} = {target}' for name, target in CLI_TOOLS.items()),
         ],
     },
 )

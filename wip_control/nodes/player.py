@@ -29,7 +29,9 @@ import time
 
 import rclpy
 from rclpy.duration import Duration
+from rclpy.exceptions import InvalidHandle
 from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -41,7 +43,10 @@ from wip_control.bag.metadata import BagError
 from wip_control.bag.playback import CLOCK_TOPIC
 from wip_control.bag.reader import BagReader
 from wip_control.bag.ready import read_ready_file, recording_with_publishers
+from wip_control.ros import spin
 from wip_control.ros.bag_qos import adapt_offer_to_recorded, import_message_type
+
+RCLError = _rclpy.RCLError
 
 
 class PlayerNode(Node):
@@ -196,10 +201,14 @@ def main(args: Sequence[str] | None = None) -> int:
                                       f'messages within {options.wait_timeout} s')
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except (RCLError, InvalidHandle) as exc:  # publishing as a stop signal shut ROS down
+        if not spin.stopped_by_signal(rclpy.ok(), exc):
+            raise
     except BagError as exc:
         print(f'wip-play: error: {exc}', file=sys.stderr)
         return 1
     finally:
+        spin.stop_quietly(0)  # a second SIGINT (group + launch) during the clean-up
         if node is not None:
             node.destroy_node()
         if reader is not None:

@@ -504,8 +504,9 @@ def main(args: Sequence[str] | None = None) -> int:
     bag and the ROS context.
     """
     stop = books.StopFlag()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, stop.handle)
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    previous = {sig: signal.signal(sig, stop.handle) for sig in (signal.SIGINT, signal.SIGTERM)}
     node = None
     try:
         node = RecorderNode()
@@ -523,11 +524,11 @@ def main(args: Sequence[str] | None = None) -> int:
         print(f'recorder: error: {exc}', file=sys.stderr)
         return 1
     finally:
+        # The handlers stay: a second SIGINT (Ctrl-C to the group plus the one ros2 launch
+        # forwards) while the bag closes, or after, must only set the flag again.
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
     return 0
 
 

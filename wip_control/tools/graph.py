@@ -5,7 +5,9 @@ step), and runnable:
 
 * ``python -m wip_control.tools.graph <executable> [--ros-args ...]`` runs one executable of
   :data:`EXECUTABLES` (what ``ros2 run wip_control <executable>`` runs), so bringup starts
-  exactly the installed entry points without depending on where the scripts were installed;
+  exactly the installed entry points without depending on where the scripts were installed
+  (:func:`command` starts them through :mod:`wip_control.tools.entry`, as the console scripts
+  do: a stop signal during start-up ends them quietly);
 * ``python -m wip_control.tools.graph --composed adaptive|baseline [--ros-args ...]`` runs every
 node
   of the graph in this one process on one executor (a "composed" graph: one DDS participant,
@@ -105,7 +107,7 @@ def command(executable: str, ros_args: list[str]) -> list[str]:
     """Command line that runs ``executable`` (an entry of :data:`EXECUTABLES`) here."""
     if executable not in EXECUTABLES:
         raise ValueError(f'unknown executable {executable!r} (known: {", ".join(EXECUTABLES)})')
-    return [sys.executable, '-m', 'wip_control.tools.graph', executable, *ros_args]
+    return [sys.executable, '-m', 'wip_control.tools.entry', executable, *ros_args]
 
 
 def _load(target: str) -> Callable[..., Any]:
@@ -119,6 +121,7 @@ def _composed_main(controller: str, argv: list[str]) -> int:
     from rclpy.executors import ExternalShutdownException
 
     from wip_control.ros import errors, spin
+    spin.install_stop_handlers()  # SIGINT/SIGTERM: a clean stop, no KeyboardInterrupt
     rclpy.init(args=argv)
     nodes: list[Any] = []
     try:
@@ -137,6 +140,7 @@ def _composed_main(controller: str, argv: list[str]) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0
     finally:
+        spin.stop_quietly(0)
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()

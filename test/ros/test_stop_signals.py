@@ -1,0 +1,130 @@
+"""Ctrl-C and SIGTERM to a whole process group end every node with status 0, no traceback.
+
+``ros2 launch`` keeps its children in its own process group and, on SIGINT, sends SIGINT to
+each of them; a terminal's Ctrl-C reaches the whole group as well, so every node gets the
+interrupt twice, and maybe while it is still importing (seconds on a loaded machine). Upstream
+``launch`` is not installable in CI, so ``group_launcher.py`` stands in for it: it starts the
+stack and the recorder in its own group and, with ``forward``, passes each signal on as SIGINT
+to every child like launch's shutdown. Bringup starts its nodes in their own sessions and stops
+them itself; a Ctrl-C to its group must end them all cleanly too.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+import signal
+import sys
+
+from conftest import bringup_cmd, DEFAULT, HERE, load_json, wait_exit
+import pytest
+
+from wip_control.core.config import load_config
+from wip_control.tools import graph
+from wip_control.tools.processes import wait_for
+
+BAD = ('Traceback', 'KeyboardInterrupt')
+
+
+def start_group(processes, directory: Path, *, forward: bool):
+    """The adaptive stack (lockstep, 600 s) and a recorder under the stand-in launcher."""
+    cfg = load_config(DEFAULT, None, ['plant.sim.duration=600.0'])
+    nodes = graph.nodes_for('adaptive')
+    others = [n.name for n in nodes if n.name != 'plant']
+    params = graph.write_params(cfg, directory / 'params.yaml', graph.plant_extra(True, others))
+    commands = {n.name: graph.command(n.executable, graph.ros_arguments(n.name, str(params)))
+                for n in nodes}
+    commands['recorder'] = graph.command('recorder', [
+        '--ros-args', '-r', '__ns:=/wip', '-p', f'output:={directory / "bag"}',
+        '-p', f'ready_file:={directory / "ready.json"}'])
+    spec = directory / 'spec.json'
+    spec.write_text(json.dumps({'dir': str(directory), 'commands': commands,
+                                'forward': forward}))
+    launcher = processes.start('launcher', [sys.executable, str(HERE / 'group_launcher.py'),
+                                            str(spec)])
+    wait_for(lambda: (directory / 'started').exists(), 60, 'the launcher to start the nodes')
+    return launcher, list(commands)
+
+
+def check_every_process(directory: Path, names: list[str]) -> None:
+    codes = load_json(directory / 'codes.json')
+    report = {n: (codes[n], (directory / f'{n}.err').read_text()[-1500:]) for n in names}
+    for name, (code, err) in report.items():
+        assert code == 0 and not any(b in err for b in BAD), f'{name}: status {code}\n{err}'
+
+
+def kill_group(launcher) -> None:
+    try:
+        os.killpg(launcher.proc.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+
+
+@pytest.mark.timeout(300)
+@pytest.mark.parametrize('sig, forward', [(signal.SIGINT, True), (signal.SIGINT, False),
+                                          (signal.SIGTERM, True)],
+                         ids=['ctrl_c_under_launch', 'sigint_to_group', 'sigterm_under_launch'])
+def test_a_signal_to_the_group_ends_every_running_node_cleanly(processes, tmp_path, sig,
+                                                               forward):
+    launcher, names = start_group(processes, tmp_path, forward=forward)
+    try:
+        # running: the plant starts only once every node reports ready; the recorder records
+        wait_for(lambda: ': start' in (tmp_path / 'plant.err').read_text(), 200,
+                 'the plant to start stepping')
+        wait_for(lambda: (tmp_path / 'ready.json').exists(), 60, 'the recorder')
+        os.killpg(launcher.proc.pid, sig)
+        assert wait_exit(launcher.proc, 60, 'every node to exit') == 0
+    finally:
+        kill_group(launcher)
+    check_every_process(tmp_path, names)
+    assert (tmp_path / 'bag' / 'metadata.yaml').exists()  # the recorder closed its bag
+
+
+def importing(pid: int) -> bool:
+    """Whether process ``pid`` runs our code: numpy is loaded (the node's module imports it;
+    before that the interpreter is still starting, where SIGINT kills any Python program with
+    status -2 before a handler of its can exist)."""
+    try:
+        return '_multiarray_umath' in Path(f'/proc/{pid}/maps').read_text()
+    except OSError:  # it exited
+        return True
+
+
+@pytest.mark.timeout(200)
+def test_ctrl_c_during_start_up_ends_every_node_cleanly(processes, tmp_path):
+    """The interrupt arrives while the nodes import scipy/rclpy or initialise (the imports
+    take seconds on a loaded machine; on a fast one this covers the initialisation)."""
+    launcher, names = start_group(processes, tmp_path, forward=True)
+    try:
+        pids = load_json(tmp_path / 'started')
+        wait_for(lambda: all(importing(pid) for pid in pids.values()), 60,
+                 'every node to import numpy')
+        os.killpg(launcher.proc.pid, signal.SIGINT)
+        assert wait_exit(launcher.proc, 60, 'every node to exit') == 0
+    finally:
+        kill_group(launcher)
+    check_every_process(tmp_path, names)
+
+
+@pytest.mark.timeout(300)
+def test_ctrl_c_to_bringups_group_stops_every_node_with_status_0(processes, tmp_path):
+    run_dir = tmp_path / 'run'
+    managed = processes.start('bringup', bringup_cmd(
+        '--config', str(DEFAULT), '--mode', 'lockstep', '--duration', '600',
+        '--run-dir', str(run_dir)))
+    wait_for(lambda: 'started:' in managed.output(), 200, 'bringup to start the run')
+    os.killpg(managed.proc.pid, signal.SIGINT)  # the terminal's Ctrl-C: bringup's group
+    code = wait_exit(managed.proc, 90, 'bringup to stop')
+    out = managed.output() + managed.errors()
+    assert not any(b in out for b in BAD), out
+    assert code == 1, out  # an interrupted run is not a completed run
+    summary = load_json(run_dir / 'summary.json')
+    assert summary['message'] == 'interrupted'
+    names = ['recorder', 'command', 'trajectory_generator', 'reference_model',
+             'adaptive_controller', 'plant']
+    assert sorted(summary['stopped']) == sorted(names), summary['stopped']
+    for name in names:
+        assert summary['stopped'][name] == 'sigint (status 0)', summary['stopped']
+        err = (run_dir / 'logs' / f'{name}.err').read_text()
+        assert not any(b in err for b in BAD), f'{name}:\n{err[-1500:]}'
