@@ -20,11 +20,7 @@ CLI_TOOLS: dict[str, str] = _TABLE['CLI_TOOLS']
 # ``setup.py develop/install`` and setup.cfg puts the console scripts there. A wheel (``pip
 # install``) puts them in ``<prefix>/bin``, so wheels also carry one small launcher per
 # executable in ``lib/wip_control`` that runs the console script of the same prefix.
-LAUNCHER = """#!/bin/sh
-# ros2 run launcher of a pip (wheel) install of wip_control: ros2 run looks for executables in
-# <prefix>/lib/wip_control, pip installs console scripts in <prefix>/bin.
-exec "$(dirname "$0")/../../bin/{name}" "$@"
-"""
+LAUNCHER: str = _TABLE['ROS2_RUN_LAUNCHER']
 WHEEL_COMMANDS = ('bdist_wheel', 'editable_wheel')
 
 

@@ -23,10 +23,16 @@ fi
 req="requirements.txt"
 [ "$kind" = "test" ] && req="requirements-test.txt"
 stamp="$venv/.wip_installed_$kind"
-# Reinstall only when the requirement files or setup.py changed since the last install.
-if [ ! -f "$stamp" ] || [ -n "$(find requirements*.txt setup.py setup.cfg package.xml -newer "$stamp" 2>/dev/null)" ]; then
+# Reinstall only when the requirement files, setup.py or the executables table changed since
+# the last install.
+if [ ! -f "$stamp" ] || [ -n "$(find requirements*.txt setup.py setup.cfg package.xml \
+    wip_control/tools/executables.py -newer "$stamp" 2>/dev/null)" ]; then
   "$venv/bin/python" -m pip install --quiet --upgrade pip >/dev/null 2>&1 || true
   "$venv/bin/python" -m pip install --quiet -r "$req"
   "$venv/bin/python" -m pip install --quiet --no-deps -e .
   touch "$stamp"
 fi
+# The editable wheel carries no data files: make the package visible to ros2 run / ros2 launch /
+# ros2 pkg list under the venv (ament index, lib/wip_control launchers, share/wip_control
+# symlinks into this tree), every time (cheap; picks up new launch or config files).
+"$venv/bin/python" "$here/scripts/ament_prefix.py" "$venv" >/dev/null

@@ -4,7 +4,9 @@ run metadata, per-topic bookkeeping, reports and loop deadlines. No ROS."""
 from __future__ import annotations
 
 from pathlib import Path
+import re
 import struct
+import time
 
 import pytest
 import yaml
@@ -12,7 +14,9 @@ import yaml
 from wip_control.bag import bookkeeping as books
 from wip_control.bag.metadata import BagError
 from wip_control.bag.recording import (
+    BAG_NAME_FORMAT,
     default_topics,
+    is_hidden_topic,
     output_path,
     RecorderConfig,
     run_metadata,
@@ -25,7 +29,7 @@ FLOAT_ARRAY = 'std_msgs/msg/Float64MultiArray'
 
 def test_recorder_parameters_keep_their_names_defaults_and_kinds():
     specs = {s.name: s for s in parameter_specs(RecorderConfig(topics=default_topics('/wip')))}
-    assert list(specs) == ['output', 'topics', 'flush_period', 'queue_depth',
+    assert list(specs) == ['output', 'topics', 'all_topics', 'flush_period', 'queue_depth',
                            'run_parameters_file', 'ready_file', 'graph_period',
                            'diagnostics_period']
     assert specs['topics'].kind == 'str_list' and '/wip/joint_states' in specs['topics'].default
@@ -33,6 +37,7 @@ def test_recorder_parameters_keep_their_names_defaults_and_kinds():
     assert specs['flush_period'].default == 0.05 and specs['queue_depth'].default == 1000
     assert specs['graph_period'].default == 0.2 and specs['diagnostics_period'].default == 1.0
     assert specs['output'].default == '' and specs['ready_file'].default == ''
+    assert specs['all_topics'].default is False and specs['all_topics'].kind == 'bool'
 
 
 @pytest.mark.parametrize('flat, match', [
@@ -53,10 +58,19 @@ def test_recorder_config_builds_topics_as_a_tuple():
     assert cfg.topics == ('/a', 'b') and cfg.flush_period == 0.001
 
 
-def test_output_path_default_is_a_stamped_directory_under_runs(tmp_path):
-    assert output_path(RecorderConfig(), tmp_path, '20240101_000000') == (
-        tmp_path / 'runs' / 'recording_20240101_000000').resolve()
+def test_output_path_default_is_named_like_rosbag2_in_the_working_directory(tmp_path):
+    assert output_path(RecorderConfig(), tmp_path, 'rosbag2_2024_01_01-00_00_00') == (
+        tmp_path / 'rosbag2_2024_01_01-00_00_00').resolve()
     assert output_path(RecorderConfig(output=str(tmp_path / 'b'))) == (tmp_path / 'b').resolve()
+    # the stamp ros2 bag record uses: rosbag2_YYYY_MM_DD-HH_MM_SS, local time
+    name = output_path(RecorderConfig(), tmp_path).name
+    assert re.fullmatch(r'rosbag2_\d{4}_\d{2}_\d{2}-\d{2}_\d{2}_\d{2}', name), name
+    assert time.strptime(name, BAG_NAME_FORMAT)
+
+
+def test_hidden_topics_are_those_with_a_part_starting_with_underscore():
+    assert is_hidden_topic('/_recorder_io/x') and is_hidden_topic('/wip/_hidden')
+    assert not is_hidden_topic('/wip/joint_states') and not is_hidden_topic('/rosout')
 
 
 def test_run_metadata_stores_settings_and_the_run_parameters(tmp_path):

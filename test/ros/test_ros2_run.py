@@ -131,3 +131,92 @@ def test_every_executable_runs_after_a_pip_install(pip_install, processes, ros_e
     prefix, site = pip_install
     assert (prefix / 'bin' / 'plant').is_file()  # console scripts where pip puts them
     check_install(prefix, site, processes, ros_env, tmp_path, monkeypatch)
+
+
+# -- after exactly the README's setup (scripts/setup_venv.sh: editable install) --------------
+
+def readme_prefix(monkeypatch) -> Path:
+    """The venv this suite runs in, made by scripts/setup_venv.sh (the README's setup), on
+    ``AMENT_PREFIX_PATH`` as the README says; the lookups are ament_index_python's, which
+    ``ros2 run``, ``ros2 launch`` and ``ros2 pkg list`` make."""
+    import ament_index_python  # the ros-ament-index-python wheel of requirements.txt
+    assert Path(ament_index_python.__file__).is_relative_to(sys.prefix)
+    prefix = Path(sys.prefix)
+    monkeypatch.setenv('AMENT_PREFIX_PATH', str(prefix))
+    return prefix
+
+
+def test_the_readme_setup_makes_the_package_visible_to_ros2(monkeypatch):
+    from ament_index_python.packages import (
+        get_package_prefix,
+        get_package_share_directory,
+        get_packages_with_prefixes,
+    )
+    prefix = readme_prefix(monkeypatch)
+    assert (prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' /
+            'wip_control').is_file()
+    assert get_packages_with_prefixes()['wip_control'] == str(prefix)  # ros2 pkg list
+    assert Path(get_package_prefix('wip_control')) == prefix  # ros2 run
+    share = Path(get_package_share_directory('wip_control'))  # ros2 launch
+    assert share == prefix / 'share' / 'wip_control'
+    # ros2 launch finds a launch file by walking the share directory (os.walk does not
+    # follow directory symlinks): wip.launch.py must be found that way
+    found = [Path(root) / f for root, _, files in os.walk(share) for f in files
+             if f == 'wip.launch.py']
+    assert len(found) == 1, found
+    # editable: the shared files are the source tree's, so an edit shows without reinstalling
+    assert found[0].resolve() == REPO / 'launch' / 'wip.launch.py'
+    assert (share / 'package.xml').resolve() == REPO / 'package.xml'
+    for name in ('paper.yaml', 'default.yaml'):
+        assert (share / 'config' / name).resolve() == REPO / 'config' / name
+    # every executable of the one table, where ros2 run looks for it
+    for exe in sorted(setup_executables()):
+        path = prefix / 'lib' / 'wip_control' / exe
+        assert path.is_file() and os.access(path, os.X_OK), path
+
+
+def test_ament_prefix_writes_links_and_launchers_and_removes_stale_ones(tmp_path):
+    """scripts/ament_prefix.py on a scratch prefix: what setup_venv.sh does to the venv."""
+    import runpy
+    script = runpy.run_path(str(REPO / 'scripts' / 'ament_prefix.py'))
+    made = script['install'](tmp_path)
+    lib = tmp_path / 'lib' / 'wip_control'
+    assert sorted(p.name for p in lib.iterdir()) == sorted(setup_executables())
+    assert '/../../bin/plant' in (lib / 'plant').read_text()
+    link = tmp_path / 'share' / 'wip_control' / 'config' / 'paper.yaml'
+    assert link.is_symlink() and link.resolve() == REPO / 'config' / 'paper.yaml'
+    # stale: a launcher of an executable that is gone, a link to a removed config
+    (lib / 'old_node').write_text((lib / 'plant').read_text().replace('plant', 'old_node'))
+    (lib / 'not_ours').write_text('#!/bin/sh\n')
+    gone = tmp_path / 'share' / 'wip_control' / 'config' / 'gone.yaml'
+    gone.symlink_to(tmp_path / 'nowhere.yaml')
+    assert script['install'](tmp_path) == made  # idempotent
+    assert not (lib / 'old_node').exists() and (lib / 'not_ours').exists()
+    assert not gone.is_symlink()
+
+
+def help_commands(prefix: Path) -> dict[str, list[str]]:
+    """Every executable of tools/executables.py: ros2 run's path for the ROS ones, the
+    console script for the tools."""
+    import runpy
+    table = runpy.run_path(str(REPO / 'wip_control' / 'tools' / 'executables.py'))
+    commands = {exe: [str(prefix / 'lib' / 'wip_control' / exe)]
+                for exe in table['ROS_EXECUTABLES']}
+    commands.update({tool: [str(prefix / 'bin' / tool)] for tool in table['CLI_TOOLS']})
+    return commands
+
+
+@pytest.mark.timeout(400)
+def test_help_on_every_executable_prints_usage_and_starts_nothing(monkeypatch, ros_env):
+    prefix = readme_prefix(monkeypatch)
+    env = dict(ros_env, AMENT_PREFIX_PATH=str(prefix))
+    for name, cmd in help_commands(prefix).items():
+        for flag in ('--help', '-h') if name == 'plant' else ('--help',):
+            proc = subprocess.run([*cmd, flag], env=env, capture_output=True, text=True,
+                                  timeout=120)
+            out = proc.stdout + proc.stderr
+            assert proc.returncode == 0, f'{name} {flag}: {proc.returncode}\n{out}'
+            assert proc.stdout.lower().startswith('usage'), f'{name} {flag}:\n{out}'
+            # a node that started would log its resolved configuration or open a bag
+            assert 'configuration:' not in out and 'recording ' not in out, f'{name}:\n{out}'
+            assert 'Traceback' not in out, f'{name}:\n{out}'

@@ -37,10 +37,15 @@ class RecorderConfig:
     Parameters
     ----------
     output : str
-        Bag directory to create ('' -> ``runs/recording_<local time>``). Must not exist.
+        Bag directory to create ('' -> ``rosbag2_<local time>`` in the working directory, the
+        name ``ros2 bag record`` gives). Must not exist.
     topics : list of str
         Topics to record, absolute or relative (resolved in the node namespace); the
         parameter's default is :func:`default_topics` of the node's namespace.
+    all_topics : bool
+        Record every topic the graph shows as well (``ros2 bag record -a``), found at each
+        graph check; hidden topics (a name part starting with ``_``) are left out, as rosbag2
+        does without ``--include-hidden-topics``.
     flush_period : float
         Seconds between flushes to disk: a SIGKILL loses at most this much.
     queue_depth : int
@@ -64,6 +69,7 @@ class RecorderConfig:
 
     output: str = param('', unit='')
     topics: tuple[str, ...] = param((), unit='', kind='str_list')
+    all_topics: bool = param(False, unit='')
     flush_period: float = param(0.05, unit='s', lo=0.001, hi=0.1)
     queue_depth: int = param(1000, unit='1', lo=100, hi=1_000_000)
     run_parameters_file: str = param('', unit='')
@@ -89,16 +95,26 @@ def known_types(namespace: str) -> dict[str, str]:
     return {layouts.resolve(t, namespace): ty for t, ty in layouts.TOPIC_TYPES.items()}
 
 
+#: ``time.strftime`` format of the default bag name, rosbag2's (``ros2 bag record``).
+BAG_NAME_FORMAT = 'rosbag2_%Y_%m_%d-%H_%M_%S'
+
+
 def output_path(config: RecorderConfig, cwd: Path | None = None,
                 stamp: str | None = None) -> Path:
-    """Absolute bag directory: ``output``, or ``<cwd>/runs/recording_<stamp>`` if empty.
+    """Absolute bag directory: ``output``, or ``<cwd>/<stamp>`` if empty.
 
-    ``stamp`` defaults to the local time as ``YYYYmmdd_HHMMSS``.
+    ``stamp`` defaults to the local time as rosbag2 names a bag:
+    ``rosbag2_YYYY_MM_DD-HH_MM_SS`` (:data:`BAG_NAME_FORMAT`).
     """
     if config.output:
         return Path(config.output).resolve()
-    stamp = time.strftime('%Y%m%d_%H%M%S') if stamp is None else stamp
-    return ((Path.cwd() if cwd is None else cwd) / 'runs' / f'recording_{stamp}').resolve()
+    stamp = time.strftime(BAG_NAME_FORMAT) if stamp is None else stamp
+    return ((Path.cwd() if cwd is None else cwd) / stamp).resolve()
+
+
+def is_hidden_topic(name: str) -> bool:
+    """Whether a topic is hidden (a part of its name starts with ``_``), as rcl defines it."""
+    return any(part.startswith('_') for part in name.split('/') if part)
 
 
 def git_commit(directory: Path) -> str:

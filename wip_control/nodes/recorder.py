@@ -3,7 +3,10 @@
 Subscribes with ``raw=True`` (the stored bytes are exactly what DDS delivered) to the topics of
 parameter ``topics`` (default: every topic of :data:`wip_control.wire.layouts.TOPIC_TYPES`
 resolved in
-the node namespace, default ``/wip``, plus ``/clock``, ``/diagnostics``, ``/parameter_events``).
+the node namespace, default ``/wip``, plus ``/clock``, ``/diagnostics``, ``/parameter_events``);
+with ``all_topics`` (``-a``, as ``ros2 bag record -a``) also every other topic the graph shows,
+hidden ones left out. Default bag: ``./rosbag2_YYYY_MM_DD-HH_MM_SS`` (rosbag2's name).
+Command line (before ``--ros-args``): ``-a``, ``-o OUTPUT``, ``TOPIC ...``, ``-h`` (:data:`USAGE`).
 Types of the stack topics are known from ``layouts``; any other topic is subscribed once the
 graph shows its type. Subscriptions are reliable, volatile, keep-last ``queue_depth`` (>= 100);
 a topic whose publishers all offer best effort is re-subscribed best effort (as rosbag2 adapts).
@@ -68,9 +71,11 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
+from rclpy.utilities import remove_ros_args
 
 from wip_control.bag import bookkeeping as books
 from wip_control.bag.metadata import BagError
@@ -78,6 +83,7 @@ from wip_control.bag.metadata import QosProfile as BagQos
 from wip_control.bag.ready import write_ready_file
 from wip_control.bag.recording import (
     default_topics,
+    is_hidden_topic,
     known_types,
     output_path,
     RecorderConfig,
@@ -384,6 +390,10 @@ class RecorderNode(Node):
         Returns whether the set of subscriptions changed.
         """
         changed = False
+        if self.config.all_topics:  # -a: every (not hidden) topic the graph shows
+            for name, _ in self.get_topic_names_and_types():
+                if name not in self._topics and not is_hidden_topic(name):
+                    self._pending.setdefault(name, None)
         if self._pending:
             graph = dict(self.get_topic_names_and_types())
             for name in list(self._pending):
@@ -496,6 +506,45 @@ def _ignore(_msg: object) -> None:  # subscriptions are drained by take_message,
     raise AssertionError('recorder subscriptions are not run by an executor')
 
 
+USAGE = """usage: recorder [-h] [-a] [-o OUTPUT] [TOPIC ...] [--ros-args ...]
+
+Record topics into a rosbag2 (MCAP) bag until SIGINT/SIGTERM. Default: these topics (relative
+ones in the node namespace, /wip unless -r __ns:=...) into ./rosbag2_YYYY_MM_DD-HH_MM_SS:
+  {topics}
+
+  -a, --all             also every other (not hidden) topic of the graph, as it appears
+  -o, --output OUTPUT   bag directory to create (parameter output)
+  TOPIC ...             record these instead of the default (parameter topics)
+
+ROS arguments: -r __ns:=/NS (the namespace of the default topics), -p NAME:=VALUE for the
+parameters output, topics, all_topics, flush_period, queue_depth, ready_file,
+run_parameters_file, graph_period, diagnostics_period (ros2 param describe /wip/recorder NAME).
+""".format(topics=' '.join(layouts.TOPIC_TYPES))
+
+
+def parse_cli(argv: Sequence[str]) -> tuple[bool, list[Parameter]]:
+    """``(help wanted, parameter overrides)`` from the arguments before ``--ros-args``.
+
+    Raises ``SystemExit(2)`` with a message for an unknown option.
+    """
+    import argparse
+    parser = argparse.ArgumentParser(prog='recorder', add_help=False,
+                                     usage=USAGE.splitlines()[0][len('usage: '):])
+    parser.add_argument('-h', '--help', action='store_true')
+    parser.add_argument('-a', '--all', action='store_true')
+    parser.add_argument('-o', '--output')
+    parser.add_argument('topics', nargs='*')
+    options = parser.parse_args(list(remove_ros_args(list(argv)))[1:])
+    overrides = []
+    if options.all:
+        overrides.append(Parameter('all_topics', value=True))
+    if options.output:
+        overrides.append(Parameter('output', value=options.output))
+    if options.topics:
+        overrides.append(Parameter('topics', value=list(options.topics)))
+    return options.help, overrides
+
+
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of ``recorder`` (``ros2 run wip_control recorder``).
 
@@ -503,13 +552,18 @@ def main(args: Sequence[str] | None = None) -> int:
     down at once): the recorder first takes what its subscriptions still hold, then closes the
     bag and the ROS context.
     """
+    argv = list(sys.argv if args is None else args)
+    wants_help, overrides = parse_cli(argv)
+    if wants_help:
+        print(USAGE, end='', flush=True)
+        return 0
     stop = books.StopFlag()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, stop.handle)
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:
-        node = RecorderNode()
+        node = RecorderNode(parameter_overrides=overrides)
         executor = EventsExecutor(context=node.context)
         executor.add_node(node)
         node.record(executor, stop)

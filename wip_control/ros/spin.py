@@ -153,7 +153,7 @@ def wants_help(argv: Sequence[str]) -> bool:
 def _description(factory: Callable[[], StackNode]) -> str:
     module = sys.modules.get(getattr(factory, '__module__', '') or '')
     doc = (getattr(module, '__doc__', None) or '').strip()
-    return doc.split('\n\n')[0] if doc else 'A node of the wip_control stack.'
+    return doc.split('\n\n')[0].replace('``', '') if doc else 'A node of the wip_control stack.'
 
 
 class _StopRequest:

@@ -27,3 +27,12 @@ CLI_TOOLS: dict[str, str] = {
     'wip-plot': 'wip_control.tools.plot:main',
     'wip-sweep': 'wip_control.tools.sweep:main',
 }
+
+#: ``<prefix>/lib/wip_control/<name>`` of a pip install (wheel, or the editable install of
+#: ``scripts/setup_venv.sh``): ``ros2 run`` looks there, pip puts console scripts in
+#: ``<prefix>/bin``. ``{name}`` is the executable.
+ROS2_RUN_LAUNCHER = """#!/bin/sh
+# ros2 run launcher of a pip install of wip_control: ros2 run looks for executables in
+# <prefix>/lib/wip_control, pip installs console scripts in <prefix>/bin.
+exec "$(dirname "$0")/../../bin/{name}" "$@"
+"""
