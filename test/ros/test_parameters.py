@@ -4,12 +4,15 @@ validation; physical constants are read-only."""
 
 from __future__ import annotations
 
+import sys
+
 from conftest import load_json, PAPER, probe_cmd, wait_exit
 import pytest
 import yaml
 
 from wip_control.core.config import load_config
 from wip_control.tools import graph
+from wip_control.tools.processes import wait_for
 
 
 def params_with(tmp_path, node: str, **changes):
@@ -67,3 +70,85 @@ def test_runtime_gain_changes_are_validated_and_constants_are_read_only(processe
     assert doc['values']['adaptive.K'] == [30.0, 45.0]
     assert doc['values']['geometry.R'] == 0.5
     assert 'parameters changed: adaptive.K' in processes.processes['ctrl'].errors()
+
+
+@pytest.mark.timeout(120)
+def test_a_whole_command_profile_set_one_list_at_a_time_is_applied_once_complete(processes,
+                                                                               tmp_path):
+    """``ros2 param load`` (and the SetParameters service) set parameters one at a time: a
+    longer profile arrives as times, then v, then omega. Each is accepted; the profile is
+    applied once the three lengths agree; a bad value is still refused at once."""
+    params = graph.write_params(load_config(PAPER), tmp_path / 'params.yaml')
+    node = processes.start('command', graph.command('command', graph.ros_arguments(
+        'command', str(params))))
+    out = tmp_path / 'set.json'
+    setter = processes.start('setter', probe_cmd(
+        'setparam', str(out), '--node', 'command',
+        '--set', 'profile.times=[0.0, 1.0, 2.0]',
+        '--set', 'profile.v=[0.0, 0.2, 0.0]',
+        '--set', 'profile.omega=[0.0, 0.0, 0.1]',
+        '--set', 'profile.v=[0.0, .nan, 0.0]'))   # refused: not finite
+    assert wait_exit(setter.proc, 60, 'the parameter setter') == 0, setter.errors()
+    doc = load_json(out)
+    times, v, omega, bad = doc['results']
+    assert times['successful'] and v['successful'] and omega['successful'], doc['results']
+    assert not bad['successful'] and 'profile.v' in bad['reason'], bad
+    assert doc['values']['profile.v'] == [0.0, 0.2, 0.0]
+    err = node.errors()
+    assert 'profile.times accepted; not applied until these have the same length' in err, err
+    assert ('parameters changed: profile.omega = [0.0, 0.0, 0.1], profile.times = '
+            '[0.0, 1.0, 2.0], profile.v = [0.0, 0.2, 0.0]') in err, err[-3000:]
+
+
+TRIGGER = """
+import sys, rclpy
+from std_srvs.srv import Trigger
+rclpy.init()
+node = rclpy.create_node('starter')
+client = node.create_client(Trigger, sys.argv[1])
+assert client.wait_for_service(timeout_sec=60)
+future = client.call_async(Trigger.Request())
+rclpy.spin_until_future_complete(node, future, timeout_sec=60)
+print('started' if future.result().success else future.result().message, flush=True)
+"""
+
+
+@pytest.mark.timeout(150)
+def test_a_plant_waiting_for_start_or_for_torques_says_what_to_do(processes, tmp_path):
+    """A run's params.yaml reused by hand (autostart: false): the plant names the service that
+    starts it; started alone in lockstep, its miss warnings say which node is missing."""
+    params = graph.write_params(load_config(PAPER), tmp_path / 'params.yaml',
+                                graph.plant_extra(False))
+    plant = processes.start('plant', graph.command('plant', graph.ros_arguments(
+        'plant', str(params))))
+    hint = 'start it with: ros2 service call /wip/plant/start std_srvs/srv/Trigger'
+    wait_for(lambda: hint in plant.errors(), 60, 'the start hint')
+    starter = processes.start('starter', [sys.executable, '-c', TRIGGER, '/wip/plant/start'])
+    assert wait_exit(starter.proc, 90, 'the start call') == 0, starter.errors()
+    assert 'started' in starter.output()
+    wait_for(lambda: 'lockstep miss' in plant.errors(), 60, 'a lockstep miss')
+    line = next(t for t in plant.errors().splitlines() if 'lockstep miss' in t)
+    assert 'no node publishes /wip/wheel_torque_cmd (start a controller' in line, line
+
+
+@pytest.mark.timeout(90)
+def test_wildcard_block_keys_of_other_nodes_are_ignored_own_section_typos_are_not(processes,
+                                                                                 tmp_path):
+    doc = graph.params_file_document(load_config(PAPER))
+    doc = {'/**': {'ros__parameters': {'robot_description': '<robot/>'}}, **doc}
+    good = tmp_path / 'wildcard.yaml'
+    good.write_text(yaml.safe_dump(doc, sort_keys=False))
+    plant = processes.start('plant', graph.command('plant', graph.ros_arguments(
+        'plant', str(good))))
+    wait_for(lambda: 'configuration:' in plant.errors() or plant.proc.poll() is not None, 60,
+             'the plant to start')
+    assert plant.proc.poll() is None, plant.errors()[-2000:]
+    assert 'ignoring robot_description of a wildcard (/**) section' in plant.errors()
+    doc['/**/plant']['ros__parameters']['vehicle']['MM'] = 3.0  # a typo in its own section
+    bad = tmp_path / 'typo.yaml'
+    bad.write_text(yaml.safe_dump(doc, sort_keys=False))
+    typo = processes.start('typo', graph.command('plant', graph.ros_arguments(
+        'plant', str(bad))))
+    assert wait_exit(typo.proc, 60, 'the plant to refuse') == 2
+    assert 'vehicle.MM' in typo.errors() and 'robot_description' not in typo.errors().split(
+        'cannot start')[-1]

@@ -84,3 +84,30 @@ def test_to_python_turns_ros_sequences_into_lists():
     assert to_python(array.array('d', [1.0, 2.0])) == [1.0, 2.0]
     assert to_python((1, 2)) == [1, 2]
     assert to_python(['a']) == ['a'] and to_python(1.5) == 1.5 and to_python('s') == 's'
+
+
+def test_section_matching_follows_rcl_wildcards():
+    from wip_control.ros.params import section_matches
+    for section in ('/**', '/**/plant', '/wip/plant', '/*/plant', '/wip/*'):
+        assert section_matches(section, '/wip/plant'), section
+    for section in ('plant', '/plant', '/**/command', '/other/plant', '/*'):
+        assert not section_matches(section, '/wip/plant'), section
+    assert section_matches('plant', '/plant') and section_matches('/**/plant', '/plant')
+
+
+def test_keys_of_wildcard_and_own_sections_are_told_apart(tmp_path):
+    from wip_control.ros.params import keys_by_section_kind
+    path = tmp_path / 'p.yaml'
+    path.write_text('/**:\n  ros__parameters:\n    robot_description: x\n    use_sim_time: true\n'
+                    '/**/plant:\n  ros__parameters:\n    vehicle: {MM: 3.0}\n'
+                    '/**/command:\n  ros__parameters:\n    publish_period: 0.1\n')
+    wildcard, specific = keys_by_section_kind([str(path)], '/wip/plant')
+    assert wildcard == {'robot_description', 'use_sim_time'}
+    assert specific == {'vehicle.MM'}
+
+
+def test_same_length_groups_come_from_the_config_dataclass():
+    from wip_control.core.config import CommandConfig
+    from wip_control.ros.params import same_length_groups
+    assert same_length_groups(CommandConfig()) == [
+        ('profile.times', 'profile.v', 'profile.omega')]

@@ -23,7 +23,7 @@ limits bound the desired motion). Every clamped command is counted.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import ClassVar, NamedTuple
 
 import numpy as np
 
@@ -38,6 +38,10 @@ class CommandProfile:
 
     Section VI: ``v = 0`` and ``omega = -0.05 rad/s`` (the desired yaw ``-0.05 t``) from t = 0.
     """
+
+    #: Lists that must keep equal lengths: a ROS node accepts a change to some of them and
+    #: applies it once all agree (``ros2 param load`` sets parameters one at a time).
+    SAME_LENGTH: ClassVar[tuple[str, ...]] = ('times', 'v', 'omega')
 
     times: tuple[float, ...] = param((0.0,), unit='s', min_length=1)
     v: tuple[float, ...] = param((0.0,), unit='m/s', min_length=1)

@@ -77,6 +77,7 @@ EXTRA = (
                'one (0: every step). Lockstep pacing rides on the message stamps, not on '
                '/clock; each /clock costs a delivery to every sim-time node'),
 )
+START_HINT_PERIOD = 10.0  # s wall between reminders of how to start a waiting plant
 WATCHDOG_PERIOD = 0.02  # s wall: how often lockstep misses and the start are checked
 
 
@@ -128,6 +129,9 @@ class PlantNode(StackNode):
             f'plant: {cfg.sim.pacing} pacing, Tc = {cfg.sim.control_period} s, '
             f'{self.steps} steps ({cfg.sim.duration} s), autostart={self.autostart}; '
             f'configuration:\n{self.params.describe()}')
+        self._hinted_at = time.monotonic()
+        if not self.autostart:
+            self.get_logger().info(self._start_hint())
 
     # -- start --
     def ready(self) -> bool:
@@ -174,15 +178,36 @@ class PlantNode(StackNode):
         if not self.started:
             if self.autostart:
                 self._autostart(now)
+            elif now - self._hinted_at >= START_HINT_PERIOD:  # still waiting: say it again
+                self._hinted_at = now
+                self.get_logger().warning(self._start_hint())
             return
         if self.lockstep and self.gate.missed(now, self.cfg.lockstep_timeout):
             self.counters[LOCKSTEP_MISSES] += 1
             self.warn_throttled('miss', f'lockstep miss: no {WHEEL_TORQUE_CMD} stamped '
                                 f'{ns_to_s(self.gate.pending_ns):.6f} s within '
                                 f'{self.cfg.lockstep_timeout} s; republishing the state '
-                                f'(misses: {self.counters[LOCKSTEP_MISSES]})')
+                                f'(misses: {self.counters[LOCKSTEP_MISSES]})'
+                                + self._lockstep_hint())
             self._republish_state()
             self.diagnostics_changed()
+
+    def _start_hint(self) -> str:
+        """How to start a plant with ``autostart: false`` (a run's params.yaml reused)."""
+        return (f'autostart is false: waiting for a start request; start it with: ros2 '
+                f'service call {self.get_fully_qualified_name()}/start std_srvs/srv/Trigger '
+                f'(or run with -p autostart:=true)')
+
+    def _lockstep_hint(self) -> str:
+        """What a lockstep plant that waits lacks in the graph ('' when nothing is seen
+        missing: then the controller is slow or stopped)."""
+        missing = []
+        if self.torque_sub.get_publisher_count() == 0:
+            missing.append(f'no node publishes {self.torque_sub.topic_name} (start a controller: '
+                           f'adaptive_controller or baseline_controller)')
+        if self.joint_pub.get_subscription_count() == 0:
+            missing.append(f'no node subscribes {self.joint_pub.topic_name}')
+        return '; ' + '; '.join(missing) if missing else ''
 
     def _autostart(self, now: float) -> None:
         missing = self._missing_for_start()

@@ -26,7 +26,10 @@ from __future__ import annotations
 
 import array
 from collections.abc import Callable, Sequence
+import dataclasses
 import math
+import re
+import sys
 from typing import Any
 
 from rcl_interfaces.msg import (
@@ -131,6 +134,81 @@ def is_writable(name: str, writable: Sequence[str]) -> bool:
     return any(name == w or (w.endswith('.') and name.startswith(w)) for w in writable)
 
 
+def params_files(argv: Sequence[str]) -> list[str]:
+    """The ``--params-file`` arguments among the ROS arguments of ``argv`` (in order)."""
+    files, in_ros, i = [], False, 0
+    while i < len(argv):
+        arg = argv[i]
+        if arg == '--ros-args':
+            in_ros = True
+        elif arg == '--':
+            in_ros = False
+        elif in_ros and arg == '--params-file' and i + 1 < len(argv):
+            files.append(argv[i + 1])
+            i += 1
+        i += 1
+    return files
+
+
+def section_matches(section: str, fqn: str) -> bool:
+    """Whether a params-file section key (``/**``, ``/**/plant``, ``/wip/plant``, ``plant``)
+    reaches the node ``fqn`` as rcl matches it (``**``: any number of name parts, ``*``: one)."""
+    key = section if section.startswith('/') else '/' + section
+    pattern = ''.join('.*' if part == '**' else '[^/]*' if part == '*' else re.escape(part)
+                      for part in re.split(r'(\*\*|\*)', key))
+    return re.fullmatch(pattern.replace('/.*', '(/.*)?') if key.startswith('/**') else pattern,
+                        fqn) is not None
+
+
+def _flat_keys(tree: Any, prefix: str = '') -> set[str]:
+    if not isinstance(tree, dict):
+        return {prefix[:-1]}
+    keys: set[str] = set()
+    for key, value in tree.items():
+        keys |= _flat_keys(value, f'{prefix}{key}.')
+    return keys
+
+
+def keys_by_section_kind(files: Sequence[str], fqn: str) -> tuple[set[str], set[str]]:
+    """``(keys of wildcard sections, keys of sections naming the node)`` that reach ``fqn``.
+
+    A wildcard section's last name part is ``*`` or ``**`` (``/**:`` reaches every node); the
+    others name the node. Unreadable files give nothing here (rcl and ``load_yaml`` report
+    them).
+    """
+    import yaml
+    wildcard: set[str] = set()
+    specific: set[str] = set()
+    for path in files:
+        try:
+            with open(path, encoding='utf-8') as f:
+                doc = yaml.safe_load(f)
+        except (OSError, yaml.YAMLError, UnicodeDecodeError):
+            continue
+        for section, body in (doc or {}).items() if isinstance(doc, dict) else ():
+            if not isinstance(section, str) or not isinstance(body, dict) or \
+                    not section_matches(section, fqn):
+                continue
+            keys = _flat_keys(body.get('ros__parameters') or {})
+            last = section.rstrip('/').rsplit('/', 1)[-1]
+            (wildcard if last in ('*', '**') else specific).update(keys)
+    return wildcard, specific
+
+
+def same_length_groups(config: Any, prefix: str = '') -> list[tuple[str, ...]]:
+    """Dotted names of list parameters that must keep equal lengths: a config dataclass
+    declares them as ``SAME_LENGTH = ('times', 'v', 'omega')`` (class variable)."""
+    groups = []
+    names = getattr(type(config), 'SAME_LENGTH', ())
+    if names:
+        groups.append(tuple(prefix + n for n in names))
+    for f in dataclasses.fields(config):
+        value = getattr(config, f.name)
+        if dataclasses.is_dataclass(value) and not isinstance(value, type):
+            groups += same_length_groups(value, f'{prefix}{f.name}.')
+    return groups
+
+
 class NodeParameters:
     """The parameters of one node, declared from config dataclass ``config_cls``.
 
@@ -163,10 +241,22 @@ class NodeParameters:
         self._names = {s.name for s in self.specs}
         self._on_change = on_change
         self._pending: Any = None
+        self._groups = same_length_groups(config_cls() if defaults is None else defaults)
+        self._held: set[str] = set()  # accepted members of an incomplete group
         overrides = getattr(node, '_parameter_overrides', {})  # what the params file/CLI set
         known = self._names | {s.name for s in self.extra}
         unknown = sorted(k for k in overrides if k not in known and k not in ROS_PARAMETERS
                          and not k.startswith(ROS_PREFIXES))
+        if unknown:  # keys of a wildcard block (/**:) for other nodes: ignored, as ROS does
+            files = params_files(sys.argv)
+            wildcard, specific = keys_by_section_kind(files, node.get_fully_qualified_name())
+            ignored = [k for k in unknown if k in wildcard and k not in specific]
+            if ignored:
+                node.get_logger().info(
+                    f'ignoring {", ".join(ignored)} of a wildcard (/**) section of '
+                    f'{", ".join(files)}: not parameters of this node (a key in its own '
+                    f'section would be an error)')
+            unknown = [k for k in unknown if k not in ignored]
         if unknown:
             raise StartupError(
                 f'{node.get_fully_qualified_name()}: parameter(s) {", ".join(unknown)} given in '
@@ -227,10 +317,39 @@ class NodeParameters:
         flat = self.flat()
         flat.update(changes)
         try:
-            self._pending = (build(self.config_cls, flat, f'{self.node_name}.'), sorted(changes))
+            self._pending = (build(self.config_cls, flat, f'{self.node_name}.'),
+                             sorted(set(changes) | self._held))
         except ConfigError as exc:
             self._pending = None
+            return self._hold_incomplete_group(flat, changes, exc)
+        self._held = set()
+        return SetParametersResult(successful=True)
+
+    def _hold_incomplete_group(self, flat: dict[str, Any], changes: dict[str, Any],
+                               exc: ConfigError) -> SetParametersResult:
+        """A change to some lists of a same-length group (``profile.times``, ``.v``,
+        ``.omega``) that leaves their lengths unequal is accepted but not applied yet: ``ros2
+        param load`` and ``set_parameters`` set them one at a time. The applied configuration
+        stays the last complete one until the group's lengths agree again; every other rule is
+        checked now (on the lists cut to a common length)."""
+        held = [g for g in self._groups if set(g) & set(changes)
+                and len({len(flat[n]) for n in g}) > 1]
+        if not held:
             return SetParametersResult(successful=False, reason=str(exc))
+        trial = dict(flat)
+        for group in held:
+            n = min(len(flat[name]) for name in group)
+            for name in group:
+                trial[name] = flat[name][:n]
+        try:
+            build(self.config_cls, trial, f'{self.node_name}.')
+        except ConfigError as other:
+            return SetParametersResult(successful=False, reason=str(other))
+        self._held |= set(changes)
+        lengths = '; '.join(', '.join(f'{name} {len(flat[name])}' for name in g) for g in held)
+        self.node.get_logger().info(
+            f'{", ".join(sorted(changes))} accepted; not applied until these have the same '
+            f'length ({lengths}): set the rest (ros2 param load sets them all)')
         return SetParametersResult(successful=True)
 
     def _apply(self, params: list[Parameter]) -> None:

@@ -24,6 +24,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from wip_control.core.config import ConfigError, load_yaml
 from wip_control.ros.errors import StartupError
 from wip_control.ros.node import StackNode
+from wip_control.ros.params import params_files
 
 RCLError = _rclpy.RCLError
 
@@ -94,22 +95,6 @@ def run_nodes(nodes: Iterable[StackNode], executor: Any = None,
     finally:
         for node in nodes:
             ex.remove_node(node)
-
-
-def params_files(argv: Sequence[str]) -> list[str]:
-    """The ``--params-file`` arguments among the ROS arguments of ``argv`` (in order)."""
-    files, in_ros, i = [], False, 0
-    while i < len(argv):
-        arg = argv[i]
-        if arg == '--ros-args':
-            in_ros = True
-        elif arg == '--':
-            in_ros = False
-        elif in_ros and arg == '--params-file' and i + 1 < len(argv):
-            files.append(argv[i + 1])
-            i += 1
-        i += 1
-    return files
 
 
 def _profiler(name: str) -> Callable[[], None] | None:
