@@ -27,6 +27,12 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-mcap-pip</exec_depend>
+  <!-- mcap_ros2 (PyPI mcap-ros2-support): the bag reader's ROS 2 message decoder. No Ubuntu
+       package exists, so like mcap it is a pip key (rosdep's "-pip" convention). -->
+  <exec_depend>python3-mcap-ros2-support-pip</exec_depend>
+  <!-- launch/wip.launch.py -->
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>ament_copyright</test_depend>

@@ -14,10 +14,11 @@ The launch ends when the plant finishes the run. Metrics and recording are bring
 """
 
 from pathlib import Path
+import shutil
 import tempfile
 
 from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
-from launch.event_handlers import OnProcessExit
+from launch.event_handlers import OnProcessExit, OnShutdown
 from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
@@ -51,8 +52,10 @@ def launch_setup(context, *args, **kwargs):
     cfg = load_config(config, arg('scenario') or None, overrides)
     nodes = graph.nodes_for(arg('controller'))
     others = [n.name for n in nodes if n.name != 'plant']
-    params = graph.write_params(cfg, Path(tempfile.mkdtemp(prefix='wip_launch_')) /
-                                'params.yaml', graph.plant_extra(True, others))
+    # The resolved params file lives as long as the launch: removed at its shutdown (every node
+    # has read it by then), so no wip_launch_* directory is left behind.
+    directory = Path(tempfile.mkdtemp(prefix='wip_launch_'))
+    params = graph.write_params(cfg, directory / 'params.yaml', graph.plant_extra(True, others))
     actions = []
     plant = None
     for node in nodes:
@@ -63,6 +66,8 @@ def launch_setup(context, *args, **kwargs):
             plant = action
     actions.append(RegisterEventHandler(OnProcessExit(
         target_action=plant, on_exit=[EmitEvent(event=Shutdown(reason='the plant finished'))])))
+    actions.append(RegisterEventHandler(OnShutdown(on_shutdown=[OpaqueFunction(
+        function=lambda context: shutil.rmtree(directory, ignore_errors=True))])))
     return actions
 
 

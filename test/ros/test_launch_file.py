@@ -36,7 +36,7 @@ def launch_module(monkeypatch):
         'launch': {'LaunchDescription': Recorded},
         'launch.actions': {n: type(n, (Recorded,), {}) for n in (
             'DeclareLaunchArgument', 'EmitEvent', 'OpaqueFunction', 'RegisterEventHandler')},
-        'launch.event_handlers': {'OnProcessExit': Recorded},
+        'launch.event_handlers': {'OnProcessExit': Recorded, 'OnShutdown': Recorded},
         'launch.events': {'Shutdown': Recorded},
         'launch.substitutions': {'LaunchConfiguration': LaunchConfiguration},
         'launch_ros': {}, 'launch_ros.actions': {'Node': type('Node', (Recorded,), {})},
@@ -86,3 +86,12 @@ def test_launch_file_starts_what_bringup_starts(launch_module, controller, tmp_p
     # The launch ends when the plant exits.
     handler = next(a for a in actions if type(a).__name__ == 'RegisterEventHandler')
     assert handler.args[0].kwargs['target_action'] is nodes[-1]
+    # No temporary directory is left behind: the launch's shutdown removes the params file's.
+    directory = Path(nodes[0].kwargs['parameters'][0]).parent
+    assert directory.name.startswith('wip_launch_') and directory.is_dir()
+    on_shutdown = [a.args[0] for a in actions if type(a).__name__ == 'RegisterEventHandler'
+                   and 'on_shutdown' in a.args[0].kwargs]
+    assert len(on_shutdown) == 1
+    for action in on_shutdown[0].kwargs['on_shutdown']:
+        action.kwargs['function']({})
+    assert not directory.exists()
