@@ -31,7 +31,7 @@ def test_recorder_parameters_keep_their_names_defaults_and_kinds():
     specs = {s.name: s for s in parameter_specs(RecorderConfig(topics=default_topics('/wip')))}
     assert list(specs) == ['output', 'topics', 'all_topics', 'flush_period', 'queue_depth',
                            'run_parameters_file', 'ready_file', 'graph_period',
-                           'diagnostics_period']
+                           'diagnostics_period', 'batch_period']
     assert specs['topics'].kind == 'str_list' and '/wip/joint_states' in specs['topics'].default
     assert '/clock' in specs['topics'].default
     assert specs['flush_period'].default == 0.05 and specs['queue_depth'].default == 1000

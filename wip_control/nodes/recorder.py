@@ -518,7 +518,8 @@ ones in the node namespace, /wip unless -r __ns:=...) into ./rosbag2_YYYY_MM_DD-
 
 ROS arguments: -r __ns:=/NS (the namespace of the default topics), -p NAME:=VALUE for the
 parameters output, topics, all_topics, flush_period, queue_depth, ready_file,
-run_parameters_file, graph_period, diagnostics_period (ros2 param describe /wip/recorder NAME).
+run_parameters_file, graph_period, diagnostics_period, batch_period (ros2 param describe
+/wip/recorder NAME).
 """.format(topics=' '.join(layouts.TOPIC_TYPES))
 
 
