@@ -75,6 +75,8 @@ def run(target: str, argv: Sequence[str] | None = None) -> int:
     try:
         module, _, attr = target.partition(':')
         main: Callable[[], Any] = getattr(importlib.import_module(module), attr)
+        if _Interrupted.seen:  # an extension swallowed the KeyboardInterrupt while importing
+            _exit_stopped()
         result = main()
     except KeyboardInterrupt:
         _exit_stopped()
