@@ -2,7 +2,7 @@
 
     ros2 launch wip_control wip.launch.py [config:=FILE] [scenario:=NAME]
         [controller:=adaptive|baseline] [mode:=lockstep|realtime] [duration:=S]
-        [set:='node.param=value;node.param=value'] [namespace:=/wip]
+        [set:='node.param=value;node.param=value'] [namespace:=/wip] [command:=true|false]
 
 The node list and the resolved params file come from ``wip_control.tools.graph`` and
 ``wip_control.core.config`` exactly as in ``wip-bringup`` (a test keeps the two in step). Instead
@@ -32,6 +32,8 @@ ARGUMENTS = {
     'duration': ('', "run length, s (default: the config's)"),
     'set': ('', 'overrides node.param=value, separated by ";"'),
     'namespace': ('/wip', 'namespace of the stack'),
+    'command': ('true', 'run the scripted command node (false: drive with a teleop on '
+                '<namespace>/cmd_vel; with it a teleop still overrides the profile)'),
 }
 
 
@@ -49,10 +51,14 @@ def launch_setup(context, *args, **kwargs):
     if arg('duration'):
         overrides.append(f'plant.sim.duration={float(arg("duration"))!r}')
     cfg = load_config(config, arg('scenario') or None, overrides)
-    nodes = graph.nodes_for(arg('controller'))
+    command = arg('command').lower()
+    if command not in ('true', 'false'):
+        raise ValueError(f'command must be true or false, got {command!r}')
+    nodes = graph.nodes_for(arg('controller'), command == 'true')
     others = [n.name for n in nodes if n.name != 'plant']
     params = graph.write_params(cfg, Path(tempfile.mkdtemp(prefix='wip_launch_')) /
-                                'params.yaml', graph.plant_extra(True, others))
+                                'params.yaml', {**graph.plant_extra(True, others),
+                                                **graph.command_extra(command == 'true')})
     actions = []
     plant = None
     for node in nodes:

@@ -1,4 +1,9 @@
-"""``command``: publishes ``cmd_vel`` from the scenario's command profile.
+"""``command``: publishes ``command/cmd_vel`` from the scenario's command profile.
+
+The scripted profile has its own topic so that any teleop on ``cmd_vel`` overrides it: the
+trajectory generator follows ``cmd_vel`` while it is live and the profile otherwise
+(:mod:`wip_control.core.mux`). Bringup's ``--no-command`` (launch ``command:=false``) leaves
+this node out.
 
 ``linear.x`` = v (m/s), ``angular.z`` = omega (rad/s) of
 :class:`wip_control.core.commands.CommandProfile` evaluated at the node's ROS time (sim time),
@@ -18,7 +23,7 @@ from geometry_msgs.msg import Twist
 from wip_control.core.config import CommandConfig
 from wip_control.ros import codecs, diagnostics, qos, spin
 from wip_control.ros.node import StackNode
-from wip_control.wire.layouts import CMD_VEL
+from wip_control.wire.layouts import SCRIPTED_CMD_VEL
 
 SUBSCRIBER_POLL = 0.05  # s wall
 
@@ -29,7 +34,7 @@ class CommandNode(StackNode):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('command', CommandConfig, writable=('profile.', 'publish_period'),
                          **kwargs)
-        self.pub = self.create_publisher(Twist, CMD_VEL, qos.CMD_VEL_QOS)
+        self.pub = self.create_publisher(Twist, SCRIPTED_CMD_VEL, qos.CMD_VEL_QOS)
         self.subscribers = 0
         self.published = 0
         self.command = (0.0, 0.0)

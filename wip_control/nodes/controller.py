@@ -20,6 +20,13 @@ by stamp, a repeated stamp gets the identical answer again
 reported (WARN). The FAULT on ``/diagnostics`` is the supervisor's latch itself, so it always
 agrees with the torque sent.
 
+The same wheel torques also go out bare on ``effort_commands`` (node parameter, default
+``effort_controller/commands``, i.e. ``/wip/effort_controller/commands``; empty: off):
+``[tau_left, tau_right]`` with no layout, as a ros2_control
+``effort_controllers/JointGroupEffortController`` with ``joints: [left_wheel_joint,
+right_wheel_joint]`` takes on its ``~/commands`` (a real robot's or a Gazebo model's wheel
+efforts). The stamped ``wheel_torque_cmd`` stays what the plant applies.
+
 Gains (``adaptive.*`` except ``theta0``; ``baseline`` gains and ``model_error``) and
 ``safety.*`` may change at run time; they are validated and applied with ``set_gains``.
 """
@@ -51,8 +58,9 @@ from wip_control.core.stack import (
     TrajectorySample,
 )
 from wip_control.core.watchdog import InputWatchdog, WatchAction
-from wip_control.ros import codecs, diagnostics, qos, spin
+from wip_control.ros import codecs, diagnostics, errors, qos, spin
 from wip_control.ros.node import StackNode
+from wip_control.ros.params import extra_spec
 from wip_control.wire.layouts import (
     CONTROLLER_STATE,
     CONTROLLER_STATE_LAYOUT,
@@ -75,7 +83,14 @@ ADAPTIVE_WRITABLE = ('adaptive.K', 'adaptive.gamma_theta', 'adaptive.gamma_z',
                      'adaptive.theta_leakage', 'adaptive.theta_max', 'safety.')
 BASELINE_WRITABLE = ('baseline.k11', 'baseline.k12', 'baseline.k31', 'baseline.k32',
                      'baseline.model_error', 'baseline.compensate_disturbance', 'safety.')
-Answer = tuple[bytes, bytes]  # the published torque and controller-state bytes of one stamp
+#: The published torque, controller-state and bare effort bytes of one stamp.
+Answer = tuple[bytes, bytes, bytes]
+EFFORT_COMMANDS = 'effort_controller/commands'
+EXTRA = (
+    extra_spec('effort_commands', EFFORT_COMMANDS, 'topic of the bare [tau_left, tau_right] '
+               'wheel efforts for a ros2_control JointGroupEffortController (relative names in '
+               'the namespace); empty: not published'),
+)
 
 
 class ControllerNode(StackNode):
@@ -88,7 +103,7 @@ class ControllerNode(StackNode):
         adaptive = kind == 'adaptive'
         super().__init__(f'{kind}_controller', AdaptiveConfig if adaptive else BaselineConfig,
                          writable=ADAPTIVE_WRITABLE if adaptive else BASELINE_WRITABLE,
-                         **kwargs)
+                         extra=EXTRA, **kwargs)
         self.core = self._make_core()
         self.ref_topic = REFERENCE_MODEL if adaptive else TILT_REFERENCE
         self._joints = codecs.JointStateCodec()
@@ -100,6 +115,17 @@ class ControllerNode(StackNode):
                                                 qos.STATE_PUB_QOS)
         self.state_pub = self.create_publisher(Float64MultiArray, CONTROLLER_STATE,
                                                qos.STATE_PUB_QOS)
+        effort_topic = str(self.params.value('effort_commands')).strip()
+        self._effort = codecs.BareArrayCodec(2)
+        self.effort_pub = None
+        if effort_topic:
+            try:
+                self.effort_pub = self.create_publisher(Float64MultiArray, effort_topic,
+                                                        qos.STATE_PUB_QOS)
+            except Exception as exc:  # rclpy's invalid-name exceptions have no common base
+                raise errors.StartupError(f'{self.get_fully_qualified_name()}: '
+                                          f'effort_commands {effort_topic!r} is not a valid '
+                                          f'topic name: {exc}') from None
         self.state_sub = self.single_source(self.create_subscription(
             JointState, JOINT_STATES, self._on_state, qos.STATE_QOS, raw=True))
         self.ref_sub = self.single_source(self.create_subscription(
@@ -192,6 +218,8 @@ class ControllerNode(StackNode):
     def _publish(self, answer: Answer) -> None:
         self.torque_pub.publish(answer[0])
         self.state_pub.publish(answer[1])
+        if self.effort_pub is not None:
+            self.effort_pub.publish(answer[2])
 
     def _compute(self, pair: Pair[Measurement, tuple[float, ...]]) -> None:
         t, meas, ref = ns_to_s(pair.stamp_ns), pair.state, pair.reference
@@ -200,7 +228,7 @@ class ControllerNode(StackNode):
         else:
             out = self.core.step(t, meas, TrajectorySample(*ref))
         answer = (self._torque.encode((out.stamp, out.tau_left, out.tau_right)),
-                  self._cstate.encode(out))
+                  self._cstate.encode(out), self._effort.encode((out.tau_left, out.tau_right)))
         self._publish(answer)
         self.pairer.answered(pair.stamp_ns, answer)
         was_stale = self.watch.answered(time.monotonic())

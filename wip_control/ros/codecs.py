@@ -261,6 +261,25 @@ class ArrayCodec:
         return tuple(float(v) for v in msg.data)
 
 
+class BareArrayCodec:
+    """``std_msgs/Float64MultiArray`` with no layout and ``size`` values, as ros2_control's
+    forward command controllers (``effort_controllers/JointGroupEffortController``) take on
+    ``~/commands``: ``data`` in the order of the controller's ``joints``, nothing else."""
+
+    def __init__(self, size: int) -> None:
+        self.size = size
+        msg = Float64MultiArray(data=[_sentinel(i) for i in range(size)])
+        data = serialize_message(msg)
+        self._offset = _Template.find(data, struct.pack('<d', _sentinel(0)), 'bare array data')
+        self._data = data
+        self._struct = struct.Struct(f'<{size}d')
+
+    def encode(self, values: Sequence[float]) -> bytes:
+        buf = bytearray(self._data)
+        self._struct.pack_into(buf, self._offset, *values)
+        return bytes(buf)
+
+
 def _nonfinite_fields(names: Sequence[str], values: Sequence[float]) -> list[str]:
     return [n for n, v in zip(names, values, strict=True) if not math.isfinite(v)]
 

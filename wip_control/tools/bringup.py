@@ -52,6 +52,7 @@ from wip_control.wire.layouts import (
     ODOM,
     REFERENCE_MODEL,
     resolve,
+    SCRIPTED_CMD_VEL,
     TILT_REFERENCE,
     TOPIC_TYPES,
     WHEEL_TORQUE_CMD,
@@ -96,6 +97,10 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument('--clock-period', type=float, default=None, metavar='S',
                     help='the plant publishes /clock every S s of sim time (default: the '
                          "plant's clock_period, 0.01; 0: every step)")
+    ap.add_argument('--no-command', action='store_true',
+                    help='leave the scripted command node out: drive with any teleop on '
+                         '<namespace>/cmd_vel (without this flag a teleop overrides the '
+                         'profile while it publishes)')
     ap.add_argument('--composed', action='store_true',
                     help='run every stack node in one process (one executor) instead of one '
                          'process per node')
@@ -354,7 +359,7 @@ class _Run:
         self.domain = domain
         self.out = out
         self.ns = args.namespace
-        self.nodes = graph.nodes_for(args.controller)
+        self.nodes = graph.nodes_for(args.controller, not args.no_command)
         self.fqn = {n.name: resolve(n.name, self.ns) for n in self.nodes}
         env = processes.ros_environment(domain, localhost_only=args.discovery == 'localhost')
         if args.discovery == 'subnet':
@@ -404,7 +409,9 @@ class _Run:
 
     def _recorder_topics(self) -> list[str]:
         topics = [JOINT_STATES, ODOM, TILT_REFERENCE, WHEEL_TORQUE_CMD, CONTROLLER_STATE,
-                  'cmd_vel', '/clock']
+                  '/clock']
+        if not self.args.no_command:
+            topics.append(SCRIPTED_CMD_VEL)
         if self.args.controller == 'adaptive':
             topics.append(REFERENCE_MODEL)
         return [resolve(t, self.ns) for t in topics]
@@ -424,6 +431,7 @@ class _Run:
             self.group.start('stack', [sys.executable, '-m', 'wip_control.tools.graph',
                                        '--composed',
                                        self.args.controller,
+                                       *(['--no-command'] if self.args.no_command else []),
                                        *graph.ros_arguments(None, str(params), self.ns)])
             self.out(f'processes: stack (pid {self.group.processes["stack"].proc.pid})')
             return
@@ -586,7 +594,7 @@ def run(args: argparse.Namespace, out: Callable[[str], None] = print) -> RunRepo
     cfg_path, cfg = resolve_config(args)  # ConfigError: the caller reports it
     run_dir = claim_run_dir(args.run_dir or default_run_dir(args.scenario, args.controller),
                             explicit=args.run_dir is not None)
-    extra = graph.plant_extra(False)
+    extra = {**graph.plant_extra(False), **graph.command_extra(not args.no_command)}
     if args.clock_period is not None:
         extra['plant']['clock_period'] = float(args.clock_period)
     params = graph.write_params(cfg, run_dir / 'params.yaml', extra)

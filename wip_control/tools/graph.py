@@ -6,7 +6,8 @@ step), and runnable:
 * ``python -m wip_control.tools.graph <executable> [--ros-args ...]`` runs one executable of
   :data:`EXECUTABLES` (what ``ros2 run wip_control <executable>`` runs), so bringup starts
   exactly the installed entry points without depending on where the scripts were installed;
-* ``python -m wip_control.tools.graph --composed adaptive|baseline [--ros-args ...]`` runs every
+* ``python -m wip_control.tools.graph --composed adaptive|baseline [--no-command] [--ros-args
+  ...]`` runs every
 node
   of the graph in this one process on one executor (a "composed" graph: one DDS participant,
   no inter-process hops; see ``bench/bench_graph.py``).
@@ -50,13 +51,22 @@ STACK_NODES: tuple[GraphNode, ...] = (
 PARAMS_KEY_PREFIX = '/**/'  # a params-file key must match /<namespace>/<node>
 
 
-def nodes_for(controller: str) -> list[GraphNode]:
-    """The nodes of a run with ``controller`` (the baseline needs no reference model)."""
+def nodes_for(controller: str, command: bool = True) -> list[GraphNode]:
+    """The nodes of a run with ``controller`` (the baseline needs no reference model); without
+    ``command`` the scripted profile is left out (a teleop on ``cmd_vel`` drives)."""
     if controller not in CONTROLLERS:
         raise ValueError(f'controller must be one of {CONTROLLERS}, got {controller!r}')
     skip = {'baseline': {'reference_model', 'adaptive_controller'},
             'adaptive': {'baseline_controller'}}[controller]
+    if not command:
+        skip = skip | {'command'}
     return [n for n in STACK_NODES if n.name not in skip]
+
+
+def command_extra(command: bool) -> dict[str, dict[str, Any]]:
+    """Node-level parameters for a run with or without the scripted ``command`` node: without
+    it the trajectory generator must not wait for a first command to report ready."""
+    return {} if command else {'trajectory_generator': {'require_command': False}}
 
 
 def params_file_document(cfg: StackConfig,
@@ -113,7 +123,7 @@ def _load(target: str) -> Callable[..., Any]:
     return getattr(importlib.import_module(module), attr)
 
 
-def _composed_main(controller: str, argv: list[str]) -> int:
+def _composed_main(controller: str, argv: list[str], command: bool = True) -> int:
     """All nodes of the graph in this process, one executor (see the module docstring)."""
     import rclpy
     from rclpy.executors import ExternalShutdownException
@@ -122,7 +132,7 @@ def _composed_main(controller: str, argv: list[str]) -> int:
     rclpy.init(args=argv)
     nodes: list[Any] = []
     try:
-        for spec in nodes_for(controller):
+        for spec in nodes_for(controller, command):
             cls = _load(spec.factory)
             if spec.name.endswith('_controller'):
                 nodes.append(cls(spec.name.split('_')[0]))
@@ -152,7 +162,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f'usage: python -m wip_control.tools.graph --composed {"|".join(CONTROLLERS)} '
                   '[--ros-args ...]', file=sys.stderr)
             return 2
-        return _composed_main(argv[1], [sys.argv[0], *argv[2:]])
+        command = argv[2:3] != ['--no-command']
+        return _composed_main(argv[1], [sys.argv[0], *argv[2 if command else 3:]], command)
     exe = argv[0]
     if exe not in EXECUTABLES:
         print(f'unknown executable {exe!r} (known: {", ".join(EXECUTABLES)})', file=sys.stderr)

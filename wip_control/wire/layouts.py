@@ -57,7 +57,8 @@ def _layout(topic: str, *fields: tuple[str, str]) -> ArrayLayout:
 DEFAULT_NAMESPACE = '/wip'
 
 # Relative topic names (resolved in the node namespace, default /wip).
-CMD_VEL = 'cmd_vel'
+CMD_VEL = 'cmd_vel'  # any teleop: the input a user drives the vehicle with
+SCRIPTED_CMD_VEL = 'command/cmd_vel'  # the command node's scripted profile (lower priority)
 JOINT_STATES = 'joint_states'
 ODOM = 'odom'
 TILT_REFERENCE = 'tilt_reference'
@@ -131,6 +132,7 @@ ARRAY_LAYOUTS: dict[str, ArrayLayout] = {
 # Every topic of the vehicle and its ROS type (relative names are in the vehicle namespace).
 TOPIC_TYPES: dict[str, str] = {
     CMD_VEL: 'geometry_msgs/msg/Twist',
+    SCRIPTED_CMD_VEL: 'geometry_msgs/msg/Twist',
     JOINT_STATES: 'sensor_msgs/msg/JointState',
     ODOM: 'nav_msgs/msg/Odometry',
     TILT_REFERENCE: 'std_msgs/msg/Float64MultiArray',
