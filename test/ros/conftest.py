@@ -58,8 +58,8 @@ def load_json(path: Path) -> Any:
 def probe_cmd(*args: str, controller: str = 'adaptive') -> list[str]:
     """The independent plain-rclpy probe of this directory (``probe.py``); with the baseline
     controller there is no ``reference_model`` publisher to wait for."""
-    topics = ['cmd_vel', 'joint_states', 'odom', 'tilt_reference', 'wheel_torque_cmd',
-              'controller_state', '/clock', '/diagnostics']
+    topics = ['command/cmd_vel', 'joint_states', 'odom', 'tilt_reference', 'wheel_torque_cmd',
+              'controller_state', 'effort_controller/commands', '/clock', '/diagnostics']
     if controller == 'adaptive':
         topics.append('reference_model')
     return [sys.executable, str(HERE / 'probe.py'), *args, '--topics', ','.join(topics)]

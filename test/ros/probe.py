@@ -42,7 +42,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 TOPICS = {
-    'cmd_vel': Twist, 'joint_states': JointState, 'odom': Odometry,
+    'cmd_vel': Twist, 'command/cmd_vel': Twist,
+    'effort_controller/commands': Float64MultiArray, 'joint_states': JointState, 'odom': Odometry,
     'tilt_reference': Float64MultiArray, 'reference_model': Float64MultiArray,
     'wheel_torque_cmd': Float64MultiArray, 'controller_state': Float64MultiArray,
     '/clock': Clock, '/diagnostics': DiagnosticArray,
@@ -66,6 +67,7 @@ class Observer(Node):
         super().__init__(name, namespace=ns)
         self.out = out
         self.doc: dict = {'ready': False, 'topics': {}, 'diagnostics': {}, 'torques': [],
+                          'efforts': [],
                           'tilt_stale': None,
                           'controller_torques': [], 'controller_levels': [], 'clock': []}
         self.subs = {}
@@ -94,6 +96,9 @@ class Observer(Node):
         if topic == 'wheel_torque_cmd':
             self.doc['torques'].append([now, *[float(v) for v in msg.data]])
             del self.doc['torques'][:-3000]
+        elif topic == 'effort_controller/commands':
+            self.doc['efforts'].append([now, *[float(v) for v in msg.data]])
+            del self.doc['efforts'][:-3000]
         elif topic == 'controller_state':
             labels = [d.label for d in msg.layout.dim]
             data = list(msg.data)

@@ -22,12 +22,14 @@ def test_every_topic_has_the_documented_type_names_and_labels(processes, tmp_pat
     def complete(doc: dict) -> bool:
         seen = doc['topics']
         return all(seen.get(t, {}).get('count', 0) >= 3 for t in probe_topics()) and all(
-            node_status(doc, n) for n in STACK)
+            node_status(doc, n) for n in STACK) and min(len(doc['torques']),
+                                                        len(doc['efforts'])) >= 100
 
     doc = wait_file(out, 90, 'the probe to see every topic and node', complete)
     seen = doc['topics']
     for topic in probe_topics():
-        assert seen[topic]['type'] == layouts.TOPIC_TYPES[topic], topic
+        assert seen[topic]['type'] == layouts.TOPIC_TYPES.get(
+            topic, 'std_msgs/msg/Float64MultiArray'), topic
     joints = seen[layouts.JOINT_STATES]['first']
     assert joints['name'] == list(layouts.JOINT_NAMES)
     assert joints['position'] == joints['velocity'] == joints['effort'] == 3
@@ -38,8 +40,17 @@ def test_every_topic_has_the_documented_type_names_and_labels(processes, tmp_pat
         assert first['length'] == len(layout)
     assert seen[layouts.ODOM]['first']['frame_id'] == layouts.ODOM_FRAME
     assert seen[layouts.ODOM]['first']['child_frame_id'] == layouts.BASE_FRAME
-    # The paper command, published by the command node.
-    assert seen[layouts.CMD_VEL]['first'] == {'v': 0.0, 'omega': -0.05}
+    # The paper command, published by the command node on its own topic (cmd_vel is the
+    # teleop input: nobody in the stack publishes it).
+    assert seen[layouts.SCRIPTED_CMD_VEL]['first'] == {'v': 0.0, 'omega': -0.05}
+    # Issue 11 (habit 9): the bare wheel efforts for a ros2_control JointGroupEffortController:
+    # no layout, exactly [tau_left, tau_right], equal to the stamped torques message by message.
+    effort = seen[EFFORTS]['first']
+    assert effort['labels'] == [] and effort['length'] == 2
+    torques, efforts = doc['torques'], doc['efforts']
+    n = min(len(torques), len(efforts))
+    assert n >= 100
+    assert [e[1:] for e in efforts[:n]] == [t[2:] for t in torques[:n]]
     clock = doc['clock']
     assert clock == sorted(clock) and len(set(clock)) > 1
     for name in STACK:
@@ -49,5 +60,11 @@ def test_every_topic_has_the_documented_type_names_and_labels(processes, tmp_pat
             assert key in status['values'], (name, key)
 
 
+EFFORTS = 'effort_controller/commands'
+
+
 def probe_topics() -> list[str]:
-    return [t for t in layouts.TOPIC_TYPES if t != layouts.PARAMETER_EVENTS]
+    """What the stack publishes: every documented topic but the teleop input, plus the
+    bare efforts."""
+    return [t for t in layouts.TOPIC_TYPES
+            if t not in (layouts.PARAMETER_EVENTS, layouts.CMD_VEL)] + [EFFORTS]
