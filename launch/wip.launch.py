@@ -25,11 +25,13 @@ from launch_ros.actions import Node
 from launch import LaunchDescription
 
 ARGUMENTS = {
-    'config': ('', 'parameters YAML (default: the packaged config/paper.yaml)'),
+    'config': ('', 'parameters YAML (default: the packaged config/paper.yaml; with '
+               'mode:=realtime the working config/default.yaml)'),
     'scenario': ('', 'named scenario of the config file'),
     'controller': ('adaptive', 'adaptive or baseline'),
     'mode': ('', "plant pacing: lockstep or realtime (default: the config's)"),
-    'duration': ('', "run length, s (default: the config's)"),
+    'duration': ('', "run length, s (default: the config's); 0: open-ended, until Ctrl-C (a "
+                 'fall pauses the plant until /<namespace>/plant/reset)'),
     'set': ('', 'overrides node.param=value, separated by ";"'),
     'namespace': ('/wip', 'namespace of the stack'),
     'command': ('true', 'run the scripted command node (false: drive with a teleop on '
@@ -44,11 +46,13 @@ def launch_setup(context, *args, **kwargs):
     def arg(name):
         return LaunchConfiguration(name).perform(context).strip()
 
-    config = arg('config') or str(packaged_config('paper.yaml'))
+    config = arg('config') or str(packaged_config(
+        'default.yaml' if arg('mode') == 'realtime' else 'paper.yaml'))
     overrides = [s.strip() for s in arg('set').split(';') if s.strip()]
     if arg('mode'):
         overrides.append(f'plant.sim.pacing={arg("mode")}')
-    if arg('duration'):
+    open_ended = bool(arg('duration')) and float(arg('duration')) == 0.0
+    if arg('duration') and not open_ended:
         overrides.append(f'plant.sim.duration={float(arg("duration"))!r}')
     cfg = load_config(config, arg('scenario') or None, overrides)
     command = arg('command').lower()
@@ -57,7 +61,7 @@ def launch_setup(context, *args, **kwargs):
     nodes = graph.nodes_for(arg('controller'), command == 'true')
     others = [n.name for n in nodes if n.name != 'plant']
     params = graph.write_params(cfg, Path(tempfile.mkdtemp(prefix='wip_launch_')) /
-                                'params.yaml', {**graph.plant_extra(True, others),
+                                'params.yaml', {**graph.plant_extra(True, others, open_ended),
                                                 **graph.command_extra(command == 'true')})
     actions = []
     plant = None

@@ -15,7 +15,7 @@ from wip_sim.disturbances import DisturbanceParams
 from wip_sim.fields import check_fields, HALF_PI, param
 from wip_sim.integrate import plant_step
 from wip_sim.kinematics import generalized_from_wheel_torques, Geometry, measure, Measurement
-from wip_sim.model import STATE_SIZE, TILT, VehicleParams
+from wip_sim.model import OMEGA, STATE_SIZE, TILT, TILT_RATE, V, VehicleParams
 
 PACING = ('lockstep', 'realtime')
 
@@ -167,4 +167,22 @@ class Simulator:
                 else:
                     self.failure = f'non-finite state at t = {t0 + dt:.4f} s'
         self.applied = (out.tau_l, out.tau_r)
+        self.step_index += 1
+
+    def reset_upright(self) -> None:
+        """Stand the vehicle up at rest where it is, one control period later.
+
+        Tilt, tilt rate, forward velocity and yaw rate become zero; heading, travelled
+        distance and position stay (a non-finite one becomes 0); a failure is cleared and the
+        drives hold zero torque. Time is not reset: the new state is the state of the next
+        period (``step_index + 1``), so stamps keep advancing, as every node expects.
+        """
+        state = [v if math.isfinite(v) else 0.0 for v in self.state]
+        for i in (TILT, TILT_RATE, V, OMEGA):
+            state[i] = 0.0
+        self.state = state
+        self.failure = None
+        self.applied = (0.0, 0.0)
+        self.drive.last = (0.0, 0.0)
+        self.drive.timed_out = False
         self.step_index += 1

@@ -83,3 +83,28 @@ def test_initial_state_has_the_state_layout_and_rejects_an_impossible_tilt():
         InitialState(tilt=2.0)
     with pytest.raises(ValueError, match='initial.v'):
         InitialState(v=math.nan)
+
+
+def test_reset_upright_after_a_fall_keeps_time_going_and_position():
+    """Issue 11: ``reset_upright`` stands a fallen vehicle up where it lies, one period later."""
+    from wip_sim.disturbances import DisturbanceParams
+    from wip_sim.model import OMEGA, TILT, TILT_RATE, V, VehicleParams, X, Y, YAW
+    from wip_sim.simulator import InitialState, SimParams, Simulator
+    sim = Simulator(VehicleParams(), DisturbanceParams(), InitialState(tilt=1.0, v=0.5),
+                    SimParams())
+    k = 0
+    while not sim.fallen and k < 5000:
+        sim.step(0.0, 0.0)
+        k += 1
+    assert sim.fallen
+    before = list(sim.state)
+    t_ns = sim.t_ns
+    sim.reset_upright()
+    assert not sim.fallen and sim.fall_reason == ''
+    assert sim.t_ns == t_ns + sim.sim.period_ns
+    for i in (TILT, TILT_RATE, V, OMEGA):
+        assert sim.state[i] == 0.0
+    for i in (X, Y, YAW):
+        assert sim.state[i] == before[i]
+    sim.step(0.0, 0.0)  # it moves again (a pendulum at rest upright stays nearly upright)
+    assert abs(sim.state[TILT]) < 1e-2 and sim.step_index == k + 2

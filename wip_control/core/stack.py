@@ -13,6 +13,7 @@ which is why the lockstep graph reproduces it.
 
 from __future__ import annotations
 
+from dataclasses import replace
 import math
 from typing import NamedTuple
 
@@ -65,6 +66,18 @@ class TrajectoryGenerator:
         self.shaper: CommandShaper | None = None
         self.limiter = CommandLimiter(cfg.limits, rate_limited=not cfg.shaping.enabled)
         self.agict = AGICT(cfg.agict)
+        self._yaw_from_state = False
+
+    def reset(self) -> None:
+        """Forget the desired trajectory and the AGICT (HONN) state: the next sample starts
+        afresh from the vehicle's measured forward state *and heading* (the plant was stood
+        up somewhere else; ``shaping.yaw0`` is the initial heading only)."""
+        self.shaper = None
+        self.agict = AGICT(self.cfg.agict)
+        count = self.limiter.clamped_count
+        self.limiter = CommandLimiter(self.cfg.limits, rate_limited=not self.cfg.shaping.enabled)
+        self.limiter.clamped_count = count
+        self._yaw_from_state = True
 
     def step(self, t: float, meas: Measurement, v_cmd: float, omega_cmd: float,
              stale: bool) -> TrajectorySample:
@@ -74,8 +87,9 @@ class TrajectoryGenerator:
         v_cmd, omega_cmd, _ = self.limiter.apply(t, v_cmd, omega_cmd)
         body = body_state(meas, self.cfg.geometry)
         if self.shaper is None:  # first sample: start from the plant's forward state
-            self.shaper = CommandShaper(self.cfg.shaping, x0=body.s, v0=v_cmd,
-                                        omega0=omega_cmd)
+            shaping = replace(self.cfg.shaping, yaw0=body.yaw) if self._yaw_from_state \
+                else self.cfg.shaping
+            self.shaper = CommandShaper(shaping, x0=body.s, v0=v_cmd, omega0=omega_cmd)
             self.agict.reset(body.s, body.v)
         d = self.shaper.step(t, v_cmd, omega_cmd, stale)
         g = self.agict.step(t, DesiredForward(d.x_d, d.v_d, d.a_d), body.s, body.v, body.tilt,

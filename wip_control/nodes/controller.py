@@ -136,6 +136,7 @@ class ControllerNode(StackNode):
         self.ref_motion = ReferenceMotionGate(angle_pairs(ref_layout.names),
                                               self.cfg.plausibility)
         self.create_service(Trigger, '~/reset_fault', self._on_reset_fault)
+        self.offer_reset(self._reset)
         # The plant reports the end of its run on /diagnostics ('finished'): after that, no
         # state is expected and its absence is not a stale input.
         self.plant_name = f'{self.get_namespace().rstrip("/")}/{PLANT_NODE}'
@@ -166,6 +167,19 @@ class ControllerNode(StackNode):
         return self.state_sub.get_publisher_count() > 0 and \
             self.ref_sub.get_publisher_count() > 0 and \
             self.torque_pub.get_subscription_count() > 0
+
+    def _reset(self) -> str:
+        """``~/reset``: a fresh core (adaptive estimates, fault latch), gates, pairing and
+        input watchdog, as at start; gains stay as set."""
+        self.core = self._make_core()
+        self.gate = JointStateGate(s_to_ns(self.cfg.plausibility.stamp_horizon),
+                                   self.cfg.plausibility)
+        self.ref_motion = ReferenceMotionGate(self.ref_motion.pairs, self.cfg.plausibility)
+        self.pairer = StampPairer()
+        self.watch = InputWatchdog(self.cfg.safety.state_timeout, JOINT_STATES, self.ref_topic,
+                                   time.monotonic())
+        self.fault_logged = False
+        return 'adaptive state, fault latch, gates and pairing restart from the next state'
 
     def _on_reset_fault(self, request: Trigger.Request, response: Trigger.Response) -> Any:
         was = self.core.supervisor.fault

@@ -19,6 +19,19 @@ Pacing (``sim.pacing``; the other nodes do not know which):
   are skipped, sim time falls behind wall time) and the command age (plant time minus the stamp
   of the torque applied) are measured and reported.
 
+Open-ended runs (``open_ended``, bringup ``--duration 0``): no step limit, the plant runs until
+it is stopped (SIGINT); a fall pauses it (nothing is published, WARN on ``/diagnostics``) until
+``~/reset``.
+
+``~/reset`` (std_srvs/Trigger) stands the vehicle up at rest where it is (tilt, rates and
+velocities zero; heading and position kept) and lets the stack resume, fallen or not: the plant
+stops stepping, waits until the answer to its last state is in (at most
+``RESET_QUIET_TIMEOUT``: nothing is in flight), calls ``~/reset`` of every node of its
+namespace that offers one (the generator, reference model and controllers forget their
+adaptive state, desired trajectory and gate history; :meth:`StackNode.offer_reset`), and once
+they answered publishes the upright state one period later. Time never goes back: the resets
+are explicit, not inferred from a time jump.
+
 Start: with ``autostart`` (default, for ``ros2 run``) the plant starts once ``joint_states`` has
 a subscriber, ``wheel_torque_cmd`` a publisher and every node named in ``wait_for_nodes``
 reports ``ready`` on ``/diagnostics``; it gives up after ``start_timeout`` (exit 1). Bringup
@@ -76,8 +89,13 @@ EXTRA = (
                'state of every max(1, round(clock_period / Tc))-th step and with the last '
                'one (0: every step). Lockstep pacing rides on the message stamps, not on '
                '/clock; each /clock costs a delivery to every sim-time node'),
+    extra_spec('open_ended', False, 'run until stopped (no step limit; sim.duration is not '
+               'used) and pause on a fall until ~/reset'),
 )
 WATCHDOG_PERIOD = 0.02  # s wall: how often lockstep misses and the start are checked
+RESET_QUIET_TIMEOUT = 0.5  # s wall: wait for the answer to the last state before a reset
+RESET_NODE_TIMEOUT = 5.0  # s wall: wait for the nodes' ~/reset answers
+RESET_SERVICE_TYPE = 'std_srvs/srv/Trigger'
 
 
 class PlantNode(StackNode):
@@ -96,6 +114,7 @@ class PlantNode(StackNode):
         self.steps = cfg.sim.steps
         self.lockstep = cfg.sim.pacing == 'lockstep'
         self.autostart = bool(self.params.value('autostart'))
+        self.open_ended = bool(self.params.value('open_ended'))
         clock_period = float(self.params.value('clock_period'))
         if not clock_period >= 0.0 or clock_period == float('inf'):
             raise errors.StartupError(f'{self.get_fully_qualified_name()}: clock_period must '
@@ -109,6 +128,13 @@ class PlantNode(StackNode):
         self.torque_sub = self.single_source(self.create_subscription(
             Float64MultiArray, WHEEL_TORQUE_CMD, self._on_torque, qos.STATE_QOS, raw=True))
         self.create_service(Trigger, '~/start', self._on_start)
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        self.paused = False  # open-ended: fallen, waiting for ~/reset
+        self.reset_stage: str | None = None  # None, 'quiet', 'nodes'
+        self.reset_deadline = 0.0
+        self.reset_calls: list[tuple[str, Any]] = []
+        self.reset_clients: dict[str, Any] = {}
+        self.resets = 0
         self.start_gate = StartGate(list(self.params.value('wait_for_nodes')),
                                     self.get_namespace(), time.monotonic() + cfg.start_timeout)
         if self.autostart and self.start_gate.wait_for:
@@ -126,7 +152,7 @@ class PlantNode(StackNode):
         self.tick.enabled = False
         self.get_logger().info(
             f'plant: {cfg.sim.pacing} pacing, Tc = {cfg.sim.control_period} s, '
-            f'{self.steps} steps ({cfg.sim.duration} s), autostart={self.autostart}; '
+            f'{self._length()}, autostart={self.autostart}; '
             f'configuration:\n{self.params.describe()}')
 
     # -- start --
@@ -154,8 +180,83 @@ class PlantNode(StackNode):
             return response
         self._start()
         response.success = True
-        response.message = f'started: {self.steps} steps, {self.cfg.sim.pacing} pacing'
+        response.message = f'started: {self._length()}, {self.cfg.sim.pacing} pacing'
         return response
+
+    def _length(self) -> str:
+        if self.open_ended:
+            return 'open-ended (until stopped; a fall pauses until ~/reset)'
+        return f'{self.steps} steps ({self.cfg.sim.duration} s)'
+
+    # -- reset --
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        if not self.started or self.finished:
+            response.success = False
+            response.message = 'not running (start the plant first; a finished run stays over)'
+            return response
+        if self.reset_stage is not None:
+            response.success = False
+            response.message = 'a reset is already under way'
+            return response
+        self.reset_stage = 'quiet'
+        self.reset_deadline = time.monotonic() + RESET_QUIET_TIMEOUT
+        self.tick.enabled = False
+        self.get_logger().info(f'reset requested at t = {self.sim.t:.4f} s')
+        response.success = True
+        response.message = (f'the vehicle stands up at rest at t = '
+                            f'{ns_to_s(self.sim.t_ns + self.cfg.sim.period_ns):.4f} s once the '
+                            'nodes reset; the run resumes')
+        self._reset_progress()
+        return response
+
+    def _quiet(self) -> bool:
+        """The answer to the last published state is in: nothing of the stack is in flight."""
+        if self.lockstep:
+            return self.gate.pending_ns is None
+        return self.latest_torque[2] == self.sim.t_ns
+
+    def _reset_services(self) -> list[str]:
+        ns = self.get_namespace().rstrip('/')
+        own = f'{self.get_fully_qualified_name()}/reset'
+        return sorted(name for name, types in self.get_service_names_and_types()
+                      if name.startswith(f'{ns}/') and name.endswith('/reset')
+                      and name != own and RESET_SERVICE_TYPE in types)
+
+    def _reset_progress(self) -> None:
+        now = time.monotonic()
+        if self.reset_stage == 'quiet':
+            if not (self._quiet() or now > self.reset_deadline):
+                return
+            self.reset_calls = []
+            for name in self._reset_services():
+                client = self.reset_clients.get(name)
+                if client is None:
+                    client = self.reset_clients[name] = self.create_client(Trigger, name)
+                self.reset_calls.append((name, client.call_async(Trigger.Request())))
+            self.reset_stage = 'nodes'
+            self.reset_deadline = now + RESET_NODE_TIMEOUT
+        if self.reset_stage != 'nodes':
+            return
+        if not all(f.done() for _, f in self.reset_calls) and now <= self.reset_deadline:
+            return
+        failed = [name for name, f in self.reset_calls
+                  if not f.done() or f.result() is None or not f.result().success]
+        if failed:
+            self.get_logger().error(f'reset: no answer or a refusal from {", ".join(failed)} '
+                                    f'within {RESET_NODE_TIMEOUT} s; resuming anyway')
+        self.sim.reset_upright()
+        self.fell = self.paused = False
+        self.latest_torque = (0.0, 0.0, None)
+        self.reset_stage = None
+        self.resets += 1
+        self.get_logger().info(f'reset: upright at t = {self.sim.t:.4f} s, '
+                               f'{len(self.reset_calls) - len(failed)} node(s) reset '
+                               f'({", ".join(n for n, _ in self.reset_calls) or "none"})')
+        self._publish_state()
+        if not self.lockstep:
+            self.tick.reset()
+            self.tick.enabled = True
+        self.diagnostics_changed()
 
     def _start(self) -> None:
         self.started = True
@@ -174,6 +275,11 @@ class PlantNode(StackNode):
         if not self.started:
             if self.autostart:
                 self._autostart(now)
+            return
+        if self.reset_stage is not None:
+            self._reset_progress()
+            return
+        if self.paused:
             return
         if self.lockstep and self.gate.missed(now, self.cfg.lockstep_timeout):
             self.counters[LOCKSTEP_MISSES] += 1
@@ -226,7 +332,18 @@ class PlantNode(StackNode):
         ``age_ns``: plant time minus the torque's stamp (realtime; the drive's watchdog acts
         on it), None before any torque arrived; 0 in lockstep (always the torque of the step).
         """
-        if self.sim.step_index >= self.steps or self.fell:
+        if self.reset_stage is not None:  # the torque of the last state: quiet now
+            self._reset_progress()
+            return
+        if self.fell and self.open_ended:
+            if not self.paused:
+                self.paused = True
+                self.tick.enabled = False
+                self.get_logger().warning('paused after the fall: call ~/reset to stand the '
+                                          'vehicle up and resume')
+                self.diagnostics_changed()
+            return
+        if self.fell or (not self.open_ended and self.sim.step_index >= self.steps):
             self._finish()
             return
         timed_out = self.sim.drive.timed_out
@@ -284,7 +401,8 @@ class PlantNode(StackNode):
 
     def run_stats(self) -> dict[str, Any]:
         """Steps, wall time, rate, real-time factor and (realtime) jitter and command age."""
-        return {**run_summary(self.sim.step_index, self.steps, self.finished, self.fell,
+        return {**run_summary(self.sim.step_index, 0 if self.open_ended else self.steps,
+                              self.finished, self.fell,
                               self.cfg.sim.pacing, self.clock.wall(time.monotonic()),
                               self.sim.t),
                 **self.timing.summary()}
@@ -292,14 +410,18 @@ class PlantNode(StackNode):
     def status(self) -> tuple[int, str, dict[str, Any]]:
         stats = self.run_stats()
         drive = self.sim.drive
-        stats.update(ignored_torques=self.gate.ignored, torque_limited_steps=drive.limited_count,
+        stats.update(open_ended=self.open_ended, resets=self.resets, paused=self.paused,
+                     ignored_torques=self.gate.ignored, torque_limited_steps=drive.limited_count,
                      refused_torques=drive.refused_count, drive_timeouts=drive.timeout_count,
                      drive_timed_out=drive.timed_out)
         if self.exit_code:
             return diagnostics.ERROR, 'did not start', stats
+        if self.reset_stage is not None:
+            return diagnostics.WARN, f'resetting ({self.reset_stage})', stats
         if self.fell:
-            return diagnostics.WARN, f'fell at t = {self.sim.t:.4f} s: {self.sim.fall_reason}', \
-                stats
+            more = ' (paused: call ~/reset)' if self.paused else ''
+            return diagnostics.WARN, f'fell at t = {self.sim.t:.4f} s: ' \
+                f'{self.sim.fall_reason}{more}', stats
         if drive.timed_out and not self.finished:
             return diagnostics.ERROR, (f'drive watchdog: no fresh {WHEEL_TORQUE_CMD} for '
                                        f'{self.cfg.drive.hold_periods} periods, '

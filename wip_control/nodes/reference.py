@@ -53,7 +53,14 @@ class ReferenceNode(StackNode):
         self.motion = ReferenceMotionGate(angle_pairs(TILT_REFERENCE_LAYOUT.names),
                                           self.cfg.plausibility)
         self.answers: AnswerCache[bytes] = AnswerCache()
+        self.offer_reset(self._reset)
         self.get_logger().info(f'configuration:\n{self.params.describe()}')
+
+    def _reset(self) -> str:
+        self.motion = ReferenceMotionGate(angle_pairs(TILT_REFERENCE_LAYOUT.names),
+                                          self.cfg.plausibility)
+        self.answers = AnswerCache()
+        return 'motion history cleared (the model itself has no state)'
 
     def ready(self) -> bool:
         return self.sub.get_publisher_count() > 0 and self.pub.get_subscription_count() > 0

@@ -79,6 +79,7 @@ class TrajectoryNode(StackNode):
             Twist, topic, functools.partial(self._on_cmd, topic), qos.CMD_VEL_QOS)
             for topic in (CMD_VEL, SCRIPTED_CMD_VEL)]
         self.followed: str | None = None
+        self.offer_reset(self._reset)
         self.answers: AnswerCache[bytes] = AnswerCache()
         self.get_logger().info(f'configuration:\n{self.params.describe()}')
 
@@ -89,6 +90,13 @@ class TrajectoryNode(StackNode):
             self.cmd_watch.set_timeout(topic, cfg.cmd_timeout)
         if self.core.shaper is not None:
             self.core.shaper.params = cfg.shaping
+
+    def _reset(self) -> str:
+        self.core.reset()
+        self.gate = JointStateGate(s_to_ns(self.cfg.plausibility.stamp_horizon),
+                                   self.cfg.plausibility)
+        self.answers = AnswerCache()
+        return 'desired trajectory and AGICT restart from the next state'
 
     def ready(self) -> bool:
         return (self.cmd_watch.command is not None or not self.require_command) and \

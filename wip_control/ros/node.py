@@ -210,3 +210,22 @@ class StackNode(Node):
             if task.enabled and task.clock is time.monotonic and task.due < due:
                 due = task.due
         return due
+
+    def offer_reset(self, reset: Callable[[], str]) -> None:
+        """Offer ``~/reset`` (std_srvs/Trigger): ``reset()`` forgets the node's run state
+        (adaptive estimates, desired trajectory, motion history of the gates) and returns a
+        sentence for the answer. The plant's ``~/reset`` calls every ``<namespace>/*/reset``
+        after it stood the vehicle up and before it publishes the next state, so the next state
+        meets fresh cores instead of tripping the motion gates; time keeps advancing."""
+        from std_srvs.srv import Trigger
+
+        def on_reset(request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+            response.message = reset()
+            response.success = True
+            self.resets += 1
+            self.get_logger().info(f'reset: {response.message}')
+            self.diagnostics_changed()
+            return response
+
+        self.resets = 0
+        self.create_service(Trigger, '~/reset', on_reset)

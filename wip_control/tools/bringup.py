@@ -75,14 +75,17 @@ class BringupError(RuntimeError):
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog='wip-bringup', description=__doc__.splitlines()[0])
     ap.add_argument('--config', default=None,
-                    help='parameters YAML (default: the packaged config/paper.yaml)')
+                    help='parameters YAML (default: the packaged config/paper.yaml; with '
+                         '--mode realtime the working config/default.yaml)')
     ap.add_argument('--scenario', default=None, help='named scenario of the config file')
     ap.add_argument('--set', dest='overrides', action='append', default=[],
                     metavar='NODE.PARAM=VALUE', help='override a parameter (repeatable)')
     ap.add_argument('--controller', choices=CONTROLLERS, default='adaptive')
     ap.add_argument('--mode', choices=PACING, default=None,
                     help='plant pacing (default: plant.sim.pacing of the config, lockstep)')
-    ap.add_argument('--duration', type=float, default=None, help='run length, s')
+    ap.add_argument('--duration', type=float, default=None,
+                    help='run length, s; 0: open-ended, until Ctrl-C (a fall pauses the plant '
+                         'until /<namespace>/plant/reset)')
     ap.add_argument('--isolated', action='store_true',
                     help="use a free ROS_DOMAIN_ID instead of the environment's")
     ap.add_argument('--discovery', choices=('localhost', 'subnet'), default='localhost',
@@ -120,7 +123,10 @@ class Collector:
     (``step``, published every 0.1 s while it changes) and the recorder's per-topic counts.
     """
 
-    def __init__(self, namespace: str, controller: str, per_step: bool = True) -> None:
+    def __init__(self, namespace: str, controller: str, per_step: bool = True,
+                 keep: int | None = None) -> None:
+        from collections import deque
+
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.node import Node
 
@@ -129,13 +135,15 @@ class Collector:
         # What the summary needs, and no more. The torques are in controller_state (and the
         # applied ones in joint_states efforts); reference_model is in the bag when recording.
         self.topics = [JOINT_STATES, ODOM, TILT_REFERENCE, CONTROLLER_STATE] if per_step else []
-        self.raw: dict[str, list[bytes]] = {t: [] for t in self.topics}
+        # An open-ended run keeps the newest ``keep`` messages per topic (bounded memory).
+        self.raw: dict[str, Any] = {t: [] if keep is None else deque(maxlen=keep)
+                                    for t in self.topics}
         self.per_step = per_step
         self.subs = {}
         for topic in self.topics:
             msg_type = _message_class(TOPIC_TYPES[topic])
             self.subs[topic] = self.node.create_subscription(
-                msg_type, topic, self.raw[topic].append, qos.COLLECTOR_QOS, raw=True)
+                msg_type, topic, _appender(self.raw[topic]), qos.COLLECTOR_QOS, raw=True)
         self.statuses: dict[str, tuple[int, str, dict[str, str]]] = {}
         # The other nodes' statuses when the plant reported the end of the run (afterwards the
         # controller rightly reports its state stale: the plant is gone).
@@ -244,6 +252,14 @@ def raw_from_bag(bag: Path, namespace: str) -> dict[str, list[bytes]]:
     return raw
 
 
+def _appender(store: Any) -> Callable[[bytes], None]:
+    """A one-argument callback appending to ``store`` (rclpy inspects a callback's signature,
+    which a builtin ``deque.append`` does not have)."""
+    def append(buf: bytes) -> None:
+        store.append(buf)
+    return append
+
+
 def _message_class(type_name: str) -> type:
     pkg, _, name = type_name.split('/')
     return getattr(importlib.import_module(f'{pkg}.msg'), name)
@@ -334,12 +350,27 @@ def claim_run_dir(path: Path, explicit: bool) -> Path:
     raise BringupError(f'no free run directory next to {path}')
 
 
+#: Per-step topics kept by the collector of an open-ended run: the newest minute at 1 kHz.
+OPEN_ENDED_KEEP = 60_000
+
+
+def open_ended(args: argparse.Namespace) -> bool:
+    """``--duration 0``: run until Ctrl-C."""
+    return args.duration is not None and args.duration == 0.0
+
+
+def default_config(mode: str | None) -> Path:
+    """The packaged config: the paper's for lockstep (the reproduction), the working one for
+    realtime (the paper's falls at 7.2 s, so a realtime run would just end)."""
+    return packaged_config('default.yaml' if mode == 'realtime' else 'paper.yaml')
+
+
 def resolve_config(args: argparse.Namespace) -> tuple[Path, StackConfig]:
-    path = Path(args.config) if args.config else packaged_config('paper.yaml')
+    path = Path(args.config) if args.config else default_config(args.mode)
     overrides = list(args.overrides)
     if args.mode:
         overrides.append(f'plant.sim.pacing={args.mode}')
-    if args.duration is not None:
+    if args.duration is not None and not open_ended(args):
         overrides.append(f'plant.sim.duration={float(args.duration)!r}')
     return path, load_config(path, args.scenario, overrides)
 
@@ -372,6 +403,8 @@ class _Run:
         self.ready_file = run_dir / 'recorder_ready.json'
         self.plant_proc = 'stack' if args.composed else 'plant'
         self.cpu: dict[str, float] = {}
+        self.open_ended = open_ended(args)
+        self.interrupted = False  # an open-ended run ended by Ctrl-C (its normal end)
 
     # -- helpers --
     def cpu_seconds(self) -> dict[str, float]:
@@ -492,6 +525,17 @@ class _Run:
         last = dict(cpu0)
         count, last_change = 0, time.monotonic()
         finished_at: float | None = None
+        if self.open_ended:
+            self.out(f'started: open-ended, {self.cfg.plant.sim.pacing} pacing; Ctrl-C ends '
+                     f'the run, {resolve("plant/reset", self.ns)} stands the vehicle up')
+            try:
+                self._run_open_ended(stall, last)
+            except KeyboardInterrupt:
+                self.interrupted = True
+            self.wall = time.monotonic() - t0
+            self.cpu = {k: last[k] - cpu0[k] for k in cpu0 if k in last}
+            self.cpu['bringup'] = time.process_time() - own0
+            return
         self.out(f'started: {steps + 1} states, {self.cfg.plant.sim.pacing} pacing')
         plant = self.group.processes[self.plant_proc]
         while plant.proc.poll() is None:
@@ -541,6 +585,32 @@ class _Run:
         while time.monotonic() < deadline and not (lockstep and have_last()):
             collector.spin(0.05)
         collector.spin(0.1)
+
+    def _plant_values(self) -> dict[str, str]:
+        assert self.collector is not None
+        return self.collector.statuses.get(self.fqn['plant'], (0, '', {}))[2]
+
+    def _run_open_ended(self, stall: float, last: dict[str, float]) -> None:
+        """Until Ctrl-C (KeyboardInterrupt): a node that dies is an error, and so is a stall
+        (no new step on the plant's diagnostics) unless the plant is paused after a fall."""
+        assert self.collector is not None
+        step, last_change, last_cpu = -1, time.monotonic(), 0.0
+        while True:
+            dead = self._dead()
+            if dead:
+                raise BringupError('; '.join(self._describe_death(d) for d in dead))
+            values = self._plant_values()
+            now = time.monotonic()
+            if now - last_cpu > 1.0:  # CPU times so far: the children may be gone at Ctrl-C
+                last.update(self.cpu_seconds())
+                last_cpu = now
+            n = int(values.get('step', '0') or 0)
+            if n != step or values.get('paused') == 'true':
+                step, last_change = n, now
+            elif now - last_change > stall:
+                raise BringupError(f'run stalled: the plant reported no new step for '
+                                   f'{stall:g} s after step {step}')
+            self.collector.spin(0.05)
 
     def _drain_recorder(self) -> None:
         """Wait until the recorder's reports (``/diagnostics``, every second) show the last
@@ -594,7 +664,8 @@ def run(args: argparse.Namespace, out: Callable[[str], None] = print) -> RunRepo
     cfg_path, cfg = resolve_config(args)  # ConfigError: the caller reports it
     run_dir = claim_run_dir(args.run_dir or default_run_dir(args.scenario, args.controller),
                             explicit=args.run_dir is not None)
-    extra = {**graph.plant_extra(False), **graph.command_extra(not args.no_command)}
+    extra = {**graph.plant_extra(False, open_ended=open_ended(args)),
+             **graph.command_extra(not args.no_command)}
     if args.clock_period is not None:
         extra['plant']['clock_period'] = float(args.clock_period)
     params = graph.write_params(cfg, run_dir / 'params.yaml', extra)
@@ -609,7 +680,8 @@ def run(args: argparse.Namespace, out: Callable[[str], None] = print) -> RunRepo
         report.bag = str(args.record or run_dir / 'bag')
     out(f'wip-bringup: {cfg_path}  scenario={args.scenario or "-"}  '
         f'controller={args.controller}  mode={cfg.plant.sim.pacing}  '
-        f'duration={cfg.plant.sim.duration:g} s  domain={domain}'
+        f'duration={"open-ended" if open_ended(args) else f"{cfg.plant.sim.duration:g} s"}'
+        f'  domain={domain}'
         f'{" (isolated)" if lease else ""}, {args.discovery} discovery'
         f'{", composed" if args.composed else ""}')
     the_run = _Run(args, cfg, run_dir, domain, out)
@@ -622,11 +694,15 @@ def run(args: argparse.Namespace, out: Callable[[str], None] = print) -> RunRepo
     rclpy.init(args=[], domain_id=domain)
     try:
         the_run.collector = Collector(args.namespace, args.controller,
-                                      per_step=the_run.bag is None)
+                                      per_step=the_run.bag is None,
+                                      keep=OPEN_ENDED_KEEP if the_run.open_ended else None)
         the_run.start_processes(params)
         the_run.wait_ready()
         the_run.run_until_end()
         report.ok = True
+        if the_run.interrupted:
+            report.message = 'open-ended run ended by SIGINT'
+            out('interrupted: stopping (open-ended run)')
     except BringupError as exc:
         report.message = str(exc)
     except KeyboardInterrupt:
@@ -691,7 +767,7 @@ def run(args: argparse.Namespace, out: Callable[[str], None] = print) -> RunRepo
                 np.any(np.abs(collected.signals['tilt']) > cfg.plant.sim.fall_tilt))
             report.metrics = compute_metrics(collected.signals, fell)
         # Lockstep answers every state; in realtime a node that falls behind skips states.
-        if report.ok and cfg.plant.sim.pacing == 'lockstep' and \
+        if report.ok and cfg.plant.sim.pacing == 'lockstep' and not the_run.open_ended and \
                 report.steps != cfg.plant.sim.steps + 1 and report.plant.get('fell') != 'true':
             report.ok = False
             report.message = (f'collected {report.steps} complete steps of '
@@ -712,7 +788,9 @@ def format_summary(report: RunReport, name: str) -> str:
         lines.append(format_table({name: report.metrics}))
     p = report.plant
     if p:
-        line = (f'graph: {p.get("step", "?")}/{p.get("steps_total", "?")} steps in '
+        total = p.get('steps_total', '?')
+        total = 'open-ended' if p.get('open_ended') == 'true' else total
+        line = (f'graph: {p.get("step", "?")}/{total} steps in '
                 f'{p.get("wall_s", "?")} s wall: {p.get("steps_per_s", "?")} steps/s, '
                 f'real-time factor {p.get("rtf", "?")}')
         if 'jitter_p50_us' in p:

@@ -96,9 +96,12 @@ def write_params(cfg: StackConfig, path: Any,
     return path
 
 
-def plant_extra(autostart: bool, wait_for_nodes: list[str] | None = None) -> dict[str, Any]:
+def plant_extra(autostart: bool, wait_for_nodes: list[str] | None = None,
+                open_ended: bool = False) -> dict[str, Any]:
     """Node-level parameters of the plant for a graph run (see ``wip_control.nodes.plant``)."""
     plant: dict[str, Any] = {'autostart': autostart}
+    if open_ended:
+        plant['open_ended'] = True
     if wait_for_nodes:  # YAML [] would leave the parameter without a type
         plant['wait_for_nodes'] = list(wait_for_nodes)
     return {'plant': plant}
