@@ -54,6 +54,7 @@ setup(
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/config', sorted(glob('config/*.yaml'))),
         ('share/' + PACKAGE + '/launch', sorted(glob('launch/*.launch.py'))),
+        ('share/' + PACKAGE + '/foxglove', sorted(glob('foxglove/*.json'))),
         *ros2_run_launchers(),
     ],
     install_requires=['setuptools'],

@@ -34,6 +34,7 @@ ARGUMENTS = {
                  'fall pauses the plant until /<namespace>/plant/reset)'),
     'set': ('', 'overrides node.param=value, separated by ";"'),
     'namespace': ('/wip', 'namespace of the stack'),
+    'viz': ('false', 'also run the viz node (live 3D markers on <namespace>/viz/markers)'),
     'command': ('true', 'run the scripted command node (false: drive with a teleop on '
                 '<namespace>/cmd_vel; with it a teleop still overrides the profile)'),
 }
@@ -71,6 +72,11 @@ def launch_setup(context, *args, **kwargs):
         actions.append(action)
         if node.name == 'plant':
             plant = action
+    if arg('viz').lower() == 'true':
+        actions.append(Node(package='wip_control', executable='viz', name='viz',
+                            namespace=arg('namespace'),
+                            parameters=[str(params), graph.viz_parameters(cfg)],
+                            output='screen'))
     actions.append(RegisterEventHandler(OnProcessExit(
         target_action=plant, on_exit=[EmitEvent(event=Shutdown(reason='the plant finished'))])))
     return actions

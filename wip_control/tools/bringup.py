@@ -55,6 +55,7 @@ from wip_control.wire.layouts import (
     SCRIPTED_CMD_VEL,
     TILT_REFERENCE,
     TOPIC_TYPES,
+    VIZ_MARKERS,
     WHEEL_TORQUE_CMD,
 )
 from wip_control.wire.signals import array_stamp_ns, OdomSample, RunSteps, SignalAssembler
@@ -104,6 +105,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                     help='leave the scripted command node out: drive with any teleop on '
                          '<namespace>/cmd_vel (without this flag a teleop overrides the '
                          'profile while it publishes)')
+    ap.add_argument('--viz', action='store_true',
+                    help='also run the viz node: a live 3D view on <namespace>/viz/markers '
+                         '(visualization_msgs/MarkerArray; recorded with the run)')
     ap.add_argument('--composed', action='store_true',
                     help='run every stack node in one process (one executor) instead of one '
                          'process per node')
@@ -453,10 +457,15 @@ class _Run:
     def start_processes(self, params: Path) -> None:
         if self.bag is not None:
             from wip_control.bag.ready import read_ready_file
+            topics = []
+            if self.args.viz:
+                from wip_control.bag.recording import default_topics
+                names = [*default_topics(self.ns), resolve(VIZ_MARKERS, self.ns)]
+                topics = ['-p', f'topics:=[{", ".join(names)}]']
             cmd = graph.command('recorder', [
                 '--ros-args', '-r', '__node:=recorder', '-r', f'__ns:={self.ns}',
                 '-p', f'output:={self.bag}', '-p', f'ready_file:={self.ready_file}',
-                '-p', f'run_parameters_file:={params}', '-p', 'use_sim_time:=true'])
+                '-p', f'run_parameters_file:={params}', '-p', 'use_sim_time:=true', *topics])
             self.group.start('recorder', cmd)
             self._wait(lambda: (read_ready_file(self.ready_file) or {}).get('state')
                        == 'recording', 30.0, 'the recorder to open its bag')
@@ -471,6 +480,9 @@ class _Run:
         for node in self.nodes:
             self.group.start(node.name, graph.command(
                 node.executable, graph.ros_arguments(node.name, str(params), self.ns)))
+        if self.args.viz:  # optional: not waited for, but a death fails the run
+            self.group.start('viz', graph.command('viz', graph.ros_arguments(
+                'viz', str(params), self.ns) + graph.viz_arguments(self.cfg)))
         self.out('processes: ' + ', '.join(f'{n} (pid {m.proc.pid})'
                                            for n, m in self.group.processes.items()))
 

@@ -15,6 +15,7 @@ ROS_EXECUTABLES: dict[str, str] = {
     'command': 'wip_control.nodes.command:main',
     'recorder': 'wip_control.nodes.recorder:main',
     'player': 'wip_control.nodes.player:main',
+    'viz': 'wip_control.nodes.viz:main',
     'bringup': 'wip_control.tools.bringup:main',
 }
 

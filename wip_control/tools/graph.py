@@ -107,6 +107,20 @@ def plant_extra(autostart: bool, wait_for_nodes: list[str] | None = None,
     return {'plant': plant}
 
 
+def viz_parameters(cfg: StackConfig) -> dict[str, float]:
+    """The ``viz`` node's vehicle dimensions from the plant's configuration."""
+    v = cfg.plant.vehicle
+    return {'wheel_radius': float(v.R), 'track': float(v.d), 'body_length': float(v.L)}
+
+
+def viz_arguments(cfg: StackConfig) -> list[str]:
+    """``-p`` arguments (inside ``--ros-args``) with :func:`viz_parameters`."""
+    out = []
+    for name, value in viz_parameters(cfg).items():
+        out += ['-p', f'{name}:={value!r}']
+    return out
+
+
 def ros_arguments(name: str | None, params_file: str,
                   namespace: str = DEFAULT_NAMESPACE) -> list[str]:
     """``--ros-args`` of one node (``name``) or of a composed graph (``None``)."""

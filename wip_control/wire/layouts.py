@@ -65,6 +65,7 @@ TILT_REFERENCE = 'tilt_reference'
 REFERENCE_MODEL = 'reference_model'
 WHEEL_TORQUE_CMD = 'wheel_torque_cmd'
 CONTROLLER_STATE = 'controller_state'
+VIZ_MARKERS = 'viz/markers'  # the optional viz node's visualization_msgs/MarkerArray
 # Absolute topics.
 CLOCK = '/clock'
 DIAGNOSTICS = '/diagnostics'
