@@ -171,6 +171,9 @@ def bad_messages() -> dict[str, list[tuple[str, object]]]:
         'cmd_vel': [
             ('nan v', Twist()), ('inf omega', Twist()),
         ],
+        'command/cmd_vel': [
+            ('nan v', Twist()), ('inf omega', Twist()),
+        ],
         'tilt_reference': [
             ('wrong length', array(tilt_labels[:5], [0.0] * 5)),
             ('wrong labels', array(renamed[:18], [0.0] * 18)),
@@ -191,10 +194,13 @@ def bad_messages() -> dict[str, list[tuple[str, object]]]:
 
 def subscribers(controller: str) -> dict[str, int]:
     """Matched subscribers each injected topic must have (stack nodes + the observer)."""
+    # cmd_vel (the teleop input) has the generator only: the observer watches the scripted
+    # command/cmd_vel.
+    cmd = {'cmd_vel': 1, 'command/cmd_vel': 2}
     if controller == 'adaptive':
-        return {'joint_states': 3, 'cmd_vel': 2, 'tilt_reference': 2, 'reference_model': 2,
+        return {'joint_states': 3, **cmd, 'tilt_reference': 2, 'reference_model': 2,
                 'wheel_torque_cmd': 2}
-    return {'joint_states': 3, 'cmd_vel': 2, 'tilt_reference': 2, 'wheel_torque_cmd': 2}
+    return {'joint_states': 3, **cmd, 'tilt_reference': 2, 'wheel_torque_cmd': 2}
 
 
 def inject(node: Node, executor: SingleThreadedExecutor, out: Path, repeat: int,
@@ -203,8 +209,9 @@ def inject(node: Node, executor: SingleThreadedExecutor, out: Path, repeat: int,
     msgs = {t: m for t, m in bad_messages().items() if t in need}
     if 'cmd_vel' not in msgs:
         raise SystemExit('inject: cmd_vel missing')
-    msgs['cmd_vel'][0][1].linear.x = math.nan
-    msgs['cmd_vel'][1][1].angular.z = math.inf
+    for topic in ('cmd_vel', 'command/cmd_vel'):
+        msgs[topic][0][1].linear.x = math.nan
+        msgs[topic][1][1].angular.z = math.inf
     pubs = {t: node.create_publisher(TOPICS[t], t, QOS) for t in msgs}
     deadline = time.monotonic() + 30.0
     while not all(p.get_subscription_count() >= need[t] for t, p in pubs.items()):

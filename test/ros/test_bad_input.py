@@ -15,9 +15,9 @@ TORQUE_LIMIT = 60.0  # N*m: finite for this test so "within the limit" can fail
 REPEAT = 2
 # Per node: the bad messages it receives per round (see probe.bad_messages).
 EXPECTED = {
-    'adaptive': {'trajectory_generator': 5 + 2, 'adaptive_controller': 5 + 3,
+    'adaptive': {'trajectory_generator': 5 + 2 + 2, 'adaptive_controller': 5 + 3,
                  'reference_model': 3, 'plant': 3},
-    'baseline': {'trajectory_generator': 5 + 2, 'baseline_controller': 5 + 3, 'plant': 3},
+    'baseline': {'trajectory_generator': 5 + 2 + 2, 'baseline_controller': 5 + 3, 'plant': 3},
 }
 
 

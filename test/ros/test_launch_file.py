@@ -86,3 +86,26 @@ def test_launch_file_starts_what_bringup_starts(launch_module, controller, tmp_p
     # The launch ends when the plant exits.
     handler = next(a for a in actions if type(a).__name__ == 'RegisterEventHandler')
     assert handler.args[0].kwargs['target_action'] is nodes[-1]
+
+
+def test_launch_arguments_of_issue_11(launch_module):
+    """``command:=false`` leaves the scripted profile out (the generator starts without a
+    command), ``viz:=true`` adds the viz node with the vehicle's dimensions, ``duration:=0`` is
+    an open-ended plant, and ``mode:=realtime`` without ``config:=`` is the working config."""
+    desc = launch_module.generate_launch_description()
+    entities = desc.args[0]
+    defaults = {e.args[0]: e.kwargs['default_value'] for e in entities
+                if type(e).__name__ == 'DeclareLaunchArgument'}
+    opaque = next(e for e in entities if type(e).__name__ == 'OpaqueFunction')
+    context = dict(defaults, mode='realtime', duration='0', command='false', viz='true')
+    nodes = [a for a in opaque.kwargs['function'](context) if type(a).__name__ == 'Node']
+    names = [n.kwargs['name'] for n in nodes]
+    assert names == [n.name for n in graph.nodes_for('adaptive', command=False)] + ['viz']
+    doc = yaml.safe_load(Path(nodes[0].kwargs['parameters'][0]).read_text())
+    assert doc['/**/plant']['ros__parameters']['open_ended'] is True
+    assert doc['/**/trajectory_generator']['ros__parameters']['require_command'] is False
+    assert doc['/**/plant']['ros__parameters']['sim']['pacing'] == 'realtime'
+    # default.yaml's stabilised generator (the paper's has shaping disabled)
+    assert doc['/**/trajectory_generator']['ros__parameters']['shaping']['enabled'] is True
+    assert nodes[-1].kwargs['parameters'][1] == {'wheel_radius': 0.5, 'track': 1.0,
+                                                 'body_length': 1.0}

@@ -140,6 +140,16 @@ def _load(target: str) -> Callable[..., Any]:
     return getattr(importlib.import_module(module), attr)
 
 
+def _flush(nodes: list[Any], timeout: float = 1.0) -> None:
+    """Wait (at most ``timeout`` s each) until every reliable subscriber has the samples of
+    every publisher: the process is about to exit, and a writer that is gone resends nothing
+    (the plant does this for its own topics; here the others' last answers get out too)."""
+    from rclpy.duration import Duration
+    for node in nodes:
+        for pub in node.publishers:
+            pub.wait_for_all_acked(Duration(seconds=timeout))
+
+
 def _composed_main(controller: str, argv: list[str], command: bool = True) -> int:
     """All nodes of the graph in this process, one executor (see the module docstring)."""
     import rclpy
@@ -157,6 +167,7 @@ def _composed_main(controller: str, argv: list[str], command: bool = True) -> in
                 nodes.append(cls())
         plant = nodes[-1]
         spin.run_nodes(nodes, until=lambda: plant.finished)
+        _flush(nodes)
         return plant.exit_code
     except errors.StartupError as exc:
         print(f'[composed] cannot start: {exc}', file=sys.stderr, flush=True)
