@@ -51,7 +51,7 @@ def test_duration_zero_runs_until_sigint_and_exits_0(processes, tmp_path):
     summary = load_json(run_dir / 'summary.json')
     assert summary['ok'] and summary['message'] == 'open-ended run ended by SIGINT'
     # Beyond the configured second (the plant's last diagnostics are up to 1 s old).
-    tc = load_config(DEFAULT).plant.sim.control_period
+    tc = load_config(DEFAULT, None, ['plant.sim.pacing=realtime']).plant.sim.control_period
     assert int(summary['plant']['step']) * tc > 2.0 and summary['plant']['open_ended'] == 'true'
     assert 'default.yaml' in bringup.output()  # the working configuration by default
     assert all(how.startswith(('sigint (status 0)', 'already_exited (status 0)'))

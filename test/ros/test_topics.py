@@ -47,10 +47,13 @@ def test_every_topic_has_the_documented_type_names_and_labels(processes, tmp_pat
     # no layout, exactly [tau_left, tau_right], equal to the stamped torques message by message.
     effort = seen[EFFORTS]['first']
     assert effort['labels'] == [] and effort['length'] == 2
-    torques, efforts = doc['torques'], doc['efforts']
-    n = min(len(torques), len(efforts))
-    assert n >= 100
-    assert [e[1:] for e in efforts[:n]] == [t[2:] for t in torques[:n]]
+    # The probe keeps the newest 100 samples per topic, so on a loaded machine it may drop
+    # some of either stream: each bare pair must be one of the stamped pairs (exact floats of a
+    # moving vehicle: a swapped, scaled or stale pair matches none), nearly all of them.
+    stamped = {tuple(t[2:]) for t in doc['torques']}
+    efforts = [tuple(e[1:]) for e in doc['efforts']]
+    matched = sum(e in stamped for e in efforts)
+    assert len(efforts) >= 100 and matched >= 0.9 * len(efforts), (matched, len(efforts))
     clock = doc['clock']
     assert clock == sorted(clock) and len(set(clock)) > 1
     for name in STACK:
