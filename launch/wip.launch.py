@@ -2,7 +2,7 @@
 
     ros2 launch wip_control wip.launch.py [config:=FILE] [scenario:=NAME]
         [controller:=adaptive|baseline] [mode:=lockstep|realtime] [duration:=S]
-        [set:='node.param=value;node.param=value'] [namespace:=/wip]
+        [set:='node.param=value;node.param=value'] [namespace:=/wip] [command:=true|false]
 
 The node list and the resolved params file come from ``wip_control.tools.graph`` and
 ``wip_control.core.config`` exactly as in ``wip-bringup`` (a test keeps the two in step). Instead
@@ -26,13 +26,18 @@ from launch_ros.actions import Node
 from launch import LaunchDescription
 
 ARGUMENTS = {
-    'config': ('', 'parameters YAML (default: the packaged config/paper.yaml)'),
+    'config': ('', 'parameters YAML (default: the packaged config/paper.yaml; with '
+               'mode:=realtime the working config/default.yaml)'),
     'scenario': ('', 'named scenario of the config file'),
     'controller': ('adaptive', 'adaptive or baseline'),
     'mode': ('', "plant pacing: lockstep or realtime (default: the config's)"),
-    'duration': ('', "run length, s (default: the config's)"),
+    'duration': ('', "run length, s (default: the config's); 0: open-ended, until Ctrl-C (a "
+                 'fall pauses the plant until /<namespace>/plant/reset)'),
     'set': ('', 'overrides node.param=value, separated by ";"'),
     'namespace': ('/wip', 'namespace of the stack'),
+    'viz': ('false', 'also run the viz node (live 3D markers on <namespace>/viz/markers)'),
+    'command': ('true', 'run the scripted command node (false: drive with a teleop on '
+                '<namespace>/cmd_vel; with it a teleop still overrides the profile)'),
 }
 
 
@@ -43,19 +48,26 @@ def launch_setup(context, *args, **kwargs):
     def arg(name):
         return LaunchConfiguration(name).perform(context).strip()
 
-    config = arg('config') or str(packaged_config('paper.yaml'))
+    config = arg('config') or str(packaged_config(
+        'default.yaml' if arg('mode') == 'realtime' else 'paper.yaml'))
     overrides = [s.strip() for s in arg('set').split(';') if s.strip()]
     if arg('mode'):
         overrides.append(f'plant.sim.pacing={arg("mode")}')
-    if arg('duration'):
+    open_ended = bool(arg('duration')) and float(arg('duration')) == 0.0
+    if arg('duration') and not open_ended:
         overrides.append(f'plant.sim.duration={float(arg("duration"))!r}')
     cfg = load_config(config, arg('scenario') or None, overrides)
-    nodes = graph.nodes_for(arg('controller'))
+    command = arg('command').lower()
+    if command not in ('true', 'false'):
+        raise ValueError(f'command must be true or false, got {command!r}')
+    nodes = graph.nodes_for(arg('controller'), command == 'true')
     others = [n.name for n in nodes if n.name != 'plant']
     # The resolved params file lives as long as the launch: removed at its shutdown (every node
     # has read it by then), so no wip_launch_* directory is left behind.
     directory = Path(tempfile.mkdtemp(prefix='wip_launch_'))
-    params = graph.write_params(cfg, directory / 'params.yaml', graph.plant_extra(True, others))
+    params = graph.write_params(cfg, directory / 'params.yaml',
+                                {**graph.plant_extra(True, others, open_ended),
+                                 **graph.command_extra(command == 'true')})
     actions = []
     plant = None
     for node in nodes:
@@ -64,6 +76,11 @@ def launch_setup(context, *args, **kwargs):
         actions.append(action)
         if node.name == 'plant':
             plant = action
+    if arg('viz').lower() == 'true':
+        actions.append(Node(package='wip_control', executable='viz', name='viz',
+                            namespace=arg('namespace'),
+                            parameters=[str(params), graph.viz_parameters(cfg)],
+                            output='screen'))
     actions.append(RegisterEventHandler(OnProcessExit(
         target_action=plant, on_exit=[EmitEvent(event=Shutdown(reason='the plant finished'))])))
     actions.append(RegisterEventHandler(OnShutdown(on_shutdown=[OpaqueFunction(

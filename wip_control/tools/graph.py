@@ -8,7 +8,8 @@ step), and runnable:
   exactly the installed entry points without depending on where the scripts were installed
   (:func:`command` starts them through :mod:`wip_control.tools.entry`, as the console scripts
   do: a stop signal during start-up ends them quietly);
-* ``python -m wip_control.tools.graph --composed adaptive|baseline [--ros-args ...]`` runs every
+* ``python -m wip_control.tools.graph --composed adaptive|baseline [--no-command] [--ros-args
+  ...]`` runs every
 node
   of the graph in this one process on one executor (a "composed" graph: one DDS participant,
   no inter-process hops; see ``bench/bench_graph.py``).
@@ -52,13 +53,22 @@ STACK_NODES: tuple[GraphNode, ...] = (
 PARAMS_KEY_PREFIX = '/**/'  # a params-file key must match /<namespace>/<node>
 
 
-def nodes_for(controller: str) -> list[GraphNode]:
-    """The nodes of a run with ``controller`` (the baseline needs no reference model)."""
+def nodes_for(controller: str, command: bool = True) -> list[GraphNode]:
+    """The nodes of a run with ``controller`` (the baseline needs no reference model); without
+    ``command`` the scripted profile is left out (a teleop on ``cmd_vel`` drives)."""
     if controller not in CONTROLLERS:
         raise ValueError(f'controller must be one of {CONTROLLERS}, got {controller!r}')
     skip = {'baseline': {'reference_model', 'adaptive_controller'},
             'adaptive': {'baseline_controller'}}[controller]
+    if not command:
+        skip = skip | {'command'}
     return [n for n in STACK_NODES if n.name not in skip]
+
+
+def command_extra(command: bool) -> dict[str, dict[str, Any]]:
+    """Node-level parameters for a run with or without the scripted ``command`` node: without
+    it the trajectory generator must not wait for a first command to report ready."""
+    return {} if command else {'trajectory_generator': {'require_command': False}}
 
 
 def params_file_document(cfg: StackConfig,
@@ -88,12 +98,29 @@ def write_params(cfg: StackConfig, path: Any,
     return path
 
 
-def plant_extra(autostart: bool, wait_for_nodes: list[str] | None = None) -> dict[str, Any]:
+def plant_extra(autostart: bool, wait_for_nodes: list[str] | None = None,
+                open_ended: bool = False) -> dict[str, Any]:
     """Node-level parameters of the plant for a graph run (see ``wip_control.nodes.plant``)."""
     plant: dict[str, Any] = {'autostart': autostart}
+    if open_ended:
+        plant['open_ended'] = True
     if wait_for_nodes:  # YAML [] would leave the parameter without a type
         plant['wait_for_nodes'] = list(wait_for_nodes)
     return {'plant': plant}
+
+
+def viz_parameters(cfg: StackConfig) -> dict[str, float]:
+    """The ``viz`` node's vehicle dimensions from the plant's configuration."""
+    v = cfg.plant.vehicle
+    return {'wheel_radius': float(v.R), 'track': float(v.d), 'body_length': float(v.L)}
+
+
+def viz_arguments(cfg: StackConfig) -> list[str]:
+    """``-p`` arguments (inside ``--ros-args``) with :func:`viz_parameters`."""
+    out = []
+    for name, value in viz_parameters(cfg).items():
+        out += ['-p', f'{name}:={value!r}']
+    return out
 
 
 def ros_arguments(name: str | None, params_file: str,
@@ -115,7 +142,17 @@ def _load(target: str) -> Callable[..., Any]:
     return getattr(importlib.import_module(module), attr)
 
 
-def _composed_main(controller: str, argv: list[str]) -> int:
+def _flush(nodes: list[Any], timeout: float = 1.0) -> None:
+    """Wait (at most ``timeout`` s each) until every reliable subscriber has the samples of
+    every publisher: the process is about to exit, and a writer that is gone resends nothing
+    (the plant does this for its own topics; here the others' last answers get out too)."""
+    from rclpy.duration import Duration
+    for node in nodes:
+        for pub in node.publishers:
+            pub.wait_for_all_acked(Duration(seconds=timeout))
+
+
+def _composed_main(controller: str, argv: list[str], command: bool = True) -> int:
     """All nodes of the graph in this process, one executor (see the module docstring)."""
     import rclpy
     from rclpy.executors import ExternalShutdownException
@@ -125,7 +162,7 @@ def _composed_main(controller: str, argv: list[str]) -> int:
     rclpy.init(args=argv)
     nodes: list[Any] = []
     try:
-        for spec in nodes_for(controller):
+        for spec in nodes_for(controller, command):
             cls = _load(spec.factory)
             if spec.name.endswith('_controller'):
                 nodes.append(cls(spec.name.split('_')[0]))
@@ -133,6 +170,7 @@ def _composed_main(controller: str, argv: list[str]) -> int:
                 nodes.append(cls())
         plant = nodes[-1]
         spin.run_nodes(nodes, until=lambda: plant.finished)
+        _flush(nodes)
         return plant.exit_code
     except errors.StartupError as exc:
         print(f'[composed] cannot start: {exc}', file=sys.stderr, flush=True)
@@ -156,7 +194,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f'usage: python -m wip_control.tools.graph --composed {"|".join(CONTROLLERS)} '
                   '[--ros-args ...]', file=sys.stderr)
             return 2
-        return _composed_main(argv[1], [sys.argv[0], *argv[2:]])
+        command = argv[2:3] != ['--no-command']
+        return _composed_main(argv[1], [sys.argv[0], *argv[2 if command else 3:]], command)
     exe = argv[0]
     if exe not in EXECUTABLES:
         print(f'unknown executable {exe!r} (known: {", ".join(EXECUTABLES)})', file=sys.stderr)
