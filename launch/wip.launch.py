@@ -3,13 +3,18 @@
     ros2 launch wip_control wip.launch.py [config:=FILE] [scenario:=NAME]
         [controller:=adaptive|baseline] [mode:=lockstep|realtime] [duration:=S]
         [set:='node.param=value;node.param=value'] [namespace:=/wip]
+        [vehicles:=N] [set_vehicle:='K:node.param=value;K:node.param=value']
 
 The node list and the resolved params file come from ``wip_control.tools.graph`` and
 ``wip_control.core.config`` exactly as in ``wip-bringup`` (a test keeps the two in step). Instead
 of
 bringup's ``~/start`` call, the plant runs with ``autostart`` and ``wait_for_nodes`` set to
 every other node, so it takes the first step only once each reports ready on ``/diagnostics``.
-The launch ends when the plant finishes the run. Metrics and recording are bringup's; here use
+The launch ends when the plant finishes the run. ``vehicles:=N`` (N > 1) starts N stacks in
+``<namespace>1..N``, each on its own clock ``<namespace>K/clock`` (every node of vehicle K
+remaps ``/clock`` there), with ``set_vehicle`` overrides for vehicle K after ``set``, like
+bringup's ``--vehicles`` and ``--set-vehicle``; the launch ends when every plant has finished.
+Metrics and recording are bringup's; here use
 ``ros2 run wip_control recorder`` alongside if you want a bag.
 """
 
@@ -21,6 +26,7 @@ from launch.event_handlers import OnProcessExit
 from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+import yaml
 
 from launch import LaunchDescription
 
@@ -32,6 +38,8 @@ ARGUMENTS = {
     'duration': ('', "run length, s (default: the config's)"),
     'set': ('', 'overrides node.param=value, separated by ";"'),
     'namespace': ('/wip', 'namespace of the stack'),
+    'vehicles': ('1', 'number of stacks (N > 1: namespaces <namespace>1..N)'),
+    'set_vehicle': ('', 'per-vehicle overrides K:node.param=value, separated by ";"'),
 }
 
 
@@ -48,21 +56,43 @@ def launch_setup(context, *args, **kwargs):
         overrides.append(f'plant.sim.pacing={arg("mode")}')
     if arg('duration'):
         overrides.append(f'plant.sim.duration={float(arg("duration"))!r}')
-    cfg = load_config(config, arg('scenario') or None, overrides)
+    vehicles = int(arg('vehicles') or '1')
+    pairs = [item.strip().split(':', 1) for item in arg('set_vehicle').split(';')
+             if item.strip()]
+    per_vehicle = graph.vehicle_overrides(pairs, vehicles)
+    namespaces = graph.fleet_namespaces(vehicles, arg('namespace'))
+    cfgs = {ns: load_config(config, arg('scenario') or None, overrides + per_vehicle[k])
+            for k, ns in enumerate(namespaces, 1)}
     nodes = graph.nodes_for(arg('controller'))
     others = [n.name for n in nodes if n.name != 'plant']
-    params = graph.write_params(cfg, Path(tempfile.mkdtemp(prefix='wip_launch_')) /
-                                'params.yaml', graph.plant_extra(True, others))
+    params = Path(tempfile.mkdtemp(prefix='wip_launch_')) / 'params.yaml'
+    params.write_text(yaml.safe_dump(graph.fleet_params_document(
+        cfgs, graph.plant_extra(True, others)), sort_keys=False))
     actions = []
-    plant = None
-    for node in nodes:
-        action = Node(package='wip_control', executable=node.executable, name=node.name,
-                      namespace=arg('namespace'), parameters=[str(params)], output='screen')
-        actions.append(action)
-        if node.name == 'plant':
-            plant = action
-    actions.append(RegisterEventHandler(OnProcessExit(
-        target_action=plant, on_exit=[EmitEvent(event=Shutdown(reason='the plant finished'))])))
+    plants = []
+    for ns in namespaces:  # one complete stack per vehicle
+        clock = graph.clock_topic(ns, vehicles)
+        remappings = [('/clock', clock)] if clock != '/clock' else []
+        for node in nodes:
+            action = Node(package='wip_control', executable=node.executable, name=node.name,
+                          namespace=ns, parameters=[str(params)], remappings=remappings,
+                          output='screen')
+            actions.append(action)
+            if node.name == 'plant':
+                plants.append(action)
+    remaining = set(range(len(plants)))
+
+    def plant_exited(index):
+        def on_exit(event, context):
+            remaining.discard(index)
+            if not remaining:
+                return [EmitEvent(event=Shutdown(reason='every plant finished'))]
+            return []
+        return on_exit
+
+    for index, plant in enumerate(plants):
+        actions.append(RegisterEventHandler(OnProcessExit(
+            target_action=plant, on_exit=plant_exited(index))))
     return actions
 
 

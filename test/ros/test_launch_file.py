@@ -86,3 +86,48 @@ def test_launch_file_starts_what_bringup_starts(launch_module, controller, tmp_p
     # The launch ends when the plant exits.
     handler = next(a for a in actions if type(a).__name__ == 'RegisterEventHandler')
     assert handler.args[0].kwargs['target_action'] is nodes[-1]
+
+
+def test_launch_file_fleet_starts_one_stack_per_vehicle_on_its_own_clock(launch_module):
+    """``vehicles:=3`` with a per-vehicle override: the nodes, namespaces, clock remappings
+    and the params file are bringup's for ``--vehicles 3 --set-vehicle 2 ...``; the launch
+    shuts down only once every plant has exited."""
+    desc = launch_module.generate_launch_description()
+    entities = desc.args[0]
+    defaults = {e.args[0]: e.kwargs['default_value'] for e in entities
+                if type(e).__name__ == 'DeclareLaunchArgument'}
+    opaque = next(e for e in entities if type(e).__name__ == 'OpaqueFunction')
+    context = dict(defaults, config=str(PAPER), duration='1.0', vehicles='3',
+                   set_vehicle='2:plant.vehicle.M=12.0; 3:plant.vehicle.M=18.0')
+    actions = opaque.kwargs['function'](context)
+    nodes = [a for a in actions if type(a).__name__ == 'Node']
+    expected = graph.nodes_for('adaptive')
+    assert len(nodes) == 3 * len(expected)
+    for k, ns in enumerate(['/wip1', '/wip2', '/wip3']):
+        stack = nodes[k * len(expected):(k + 1) * len(expected)]
+        assert [n.kwargs['name'] for n in stack] == [n.name for n in expected]
+        assert {n.kwargs['namespace'] for n in stack} == {ns}
+        assert all(n.kwargs['remappings'] == [('/clock', f'{ns}/clock')] for n in stack)
+
+    args = parse_args(['--config', str(PAPER), '--duration', '1.0', '--vehicles', '3',
+                       '--set-vehicle', '2', 'plant.vehicle.M=12.0',
+                       '--set-vehicle', '3', 'plant.vehicle.M=18.0'])
+    from wip_control.tools.bringup import resolve_fleet
+    _, cfgs = resolve_fleet(args)
+    assert [c.plant.vehicle.M for c in cfgs.values()] == [15.0, 12.0, 18.0]
+    bringup_doc = graph.fleet_params_document(cfgs, graph.plant_extra(False))
+    launch_doc = yaml.safe_load(Path(nodes[0].kwargs['parameters'][0]).read_text())
+    for ns in cfgs:
+        assert launch_doc[f'{ns}/plant']['ros__parameters'].pop('autostart') is True
+        launch_doc[f'{ns}/plant']['ros__parameters'].pop('wait_for_nodes')
+        assert bringup_doc[f'{ns}/plant']['ros__parameters'].pop('autostart') is False
+    assert launch_doc == bringup_doc
+    assert launch_doc['/wip2/plant']['ros__parameters']['vehicle']['M'] == 12.0
+
+    handlers = [a.args[0].kwargs['on_exit'] for a in actions
+                if type(a).__name__ == 'RegisterEventHandler']
+    assert len(handlers) == 3
+    assert handlers[0](None, None) == [] and handlers[2](None, None) == []
+    assert handlers[0](None, None) == []  # the same plant twice does not count twice
+    shutdown = handlers[1](None, None)
+    assert len(shutdown) == 1 and type(shutdown[0]).__name__ == 'EmitEvent'

@@ -78,6 +78,11 @@ EXTRA = (
                '/clock; each /clock costs a delivery to every sim-time node'),
 )
 WATCHDOG_PERIOD = 0.02  # s wall: how often lockstep misses and the start are checked
+#: s wall the plant waits at the end for every reader to acknowledge what it published: a
+#: consumer that lags (bringup's collector takes every topic of every vehicle of a fleet, up to
+#: ~1 s behind a composed lockstep fleet here) would otherwise lose the samples still queued
+#: in this process's writers when it exits.
+FINISH_ACK_TIMEOUT = 5.0
 
 
 class PlantNode(StackNode):
@@ -280,7 +285,7 @@ class PlantNode(StackNode):
         self.get_logger().info('finished: ' + ', '.join(f'{k} = {v}' for k, v in stats.items()))
         self.publish_diagnostics()
         for pub in (self.clock_pub, self.joint_pub, self.odom_pub, self.diag_pub):
-            pub.wait_for_all_acked(Duration(seconds=1.0))
+            pub.wait_for_all_acked(Duration(seconds=FINISH_ACK_TIMEOUT))
 
     def run_stats(self) -> dict[str, Any]:
         """Steps, wall time, rate, real-time factor and (realtime) jitter and command age."""

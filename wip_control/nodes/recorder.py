@@ -396,6 +396,8 @@ class RecorderNode(Node):
                     continue
                 offers = [qos_to_bag(i.qos_profile)
                           for i in self.get_publishers_info_by_topic(name)]
+                if not offers:  # the type is known from a subscriber: wait for an offer, or
+                    continue  # the subscription would be best effort for good
                 try:
                     self._subscribe(name, types[0], reliable=True,
                                     qos=adapt_request_to_offers(offers, self.config.queue_depth))

@@ -20,7 +20,7 @@ Discovery is limited to this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import dataclass, field
 import datetime as dt
 import importlib.util
@@ -98,8 +98,34 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                          "plant's clock_period, 0.01; 0: every step)")
     ap.add_argument('--composed', action='store_true',
                     help='run every stack node in one process (one executor) instead of one '
-                         'process per node')
+                         'process per node (with --vehicles: one process per vehicle)')
+    ap.add_argument('--vehicles', type=int, default=1, metavar='N',
+                    help='run N complete stacks in namespaces <namespace>1..N, each on its own '
+                         'clock <namespace>K/clock (default 1: one stack in <namespace>)')
+    ap.add_argument('--set-vehicle', dest='vehicle_overrides', nargs=2, action='append',
+                    default=[], metavar=('K', 'NODE.PARAM=VALUE'),
+                    help='override a parameter of vehicle K only, after --set (repeatable)')
+    ap.add_argument('--remote', default='', metavar='NODE[,NODE...]',
+                    help='nodes of the graph that run on another host (started there with the '
+                         'same params file): not started here, but waited for like the others '
+                         '(see README "Across machines"; use with --discovery subnet)')
     return ap.parse_args(argv)
+
+
+def remote_nodes(args: argparse.Namespace) -> set[str]:
+    """The ``--remote`` node names, checked against the graph (:class:`ConfigError`)."""
+    names = {n.strip() for n in args.remote.split(',') if n.strip()}
+    known = [n.name for n in graph.nodes_for(args.controller)]
+    unknown = sorted(names - set(known))
+    if unknown:
+        raise ConfigError(f'--remote: {", ".join(unknown)} not in the {args.controller} graph '
+                          f'({", ".join(known)})')
+    if 'plant' in names:
+        raise ConfigError('--remote: the plant runs here (bringup starts the run and waits for '
+                          'its end)')
+    if names and args.composed:
+        raise ConfigError('--remote and --composed exclude each other')
+    return names
 
 
 # ---------------------------------------------------------------------------------------------
@@ -115,7 +141,8 @@ class Collector:
     (``step``, published every 0.1 s while it changes) and the recorder's per-topic counts.
     """
 
-    def __init__(self, namespace: str, controller: str, per_step: bool = True) -> None:
+    def __init__(self, namespace: str, controller: str, per_step: bool = True,
+                 executor: Any = None, recorder_fqn: str | None = None) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.node import Node
 
@@ -135,12 +162,14 @@ class Collector:
         # The other nodes' statuses when the plant reported the end of the run (afterwards the
         # controller rightly reports its state stale: the plant is gone).
         self.plant_fqn = resolve('plant', namespace)
-        self.recorder_fqn = resolve('recorder', namespace)
+        self.prefix = namespace.rstrip('/') + '/'  # of this vehicle's nodes
+        self.recorder_fqn = recorder_fqn or resolve('recorder', namespace)
         self.recorder_reports = 0  # recorder /diagnostics arrays received
         self.at_finish: dict[str, tuple[int, str, dict[str, str]]] | None = None
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
                                       qos.DIAGNOSTICS_QOS)
-        self.executor = spin.make_executor()
+        # A fleet has one collector per vehicle, all on one executor.
+        self.executor = spin.make_executor() if executor is None else executor
         self.executor.add_node(self.node)
 
     def _on_diagnostics(self, msg: Any) -> None:
@@ -151,7 +180,8 @@ class Collector:
             values = diagnostics.status_values(status)
             if status.name == self.plant_fqn and values.get('finished') == 'true' and \
                     self.at_finish is None:
-                self.at_finish = {k: v for k, v in self.statuses.items() if k != self.plant_fqn}
+                self.at_finish = {k: v for k, v in self.statuses.items()
+                                  if k != self.plant_fqn and k.startswith(self.prefix)}
             self.statuses[status.name] = (diagnostics.status_level(status), status.message,
                                           values)
 
@@ -292,6 +322,9 @@ class RunReport:
     bag: str = ''
     record: str = ''  # the record's state (complete, or why not), from the recorder's ready file
     cpu: dict[str, float] = field(default_factory=dict)  # CPU s per process during the run
+    #: Per vehicle (namespace): steps, metrics, plant, counters, cpu (one entry for one vehicle,
+    #: whose values are also the fields above).
+    vehicles: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
 def default_run_dir(scenario: str | None, controller: str) -> Path:
@@ -329,44 +362,115 @@ def claim_run_dir(path: Path, explicit: bool) -> Path:
     raise BringupError(f'no free run directory next to {path}')
 
 
-def resolve_config(args: argparse.Namespace) -> tuple[Path, StackConfig]:
+def resolve_config(args: argparse.Namespace,
+                   vehicle: tuple[str, ...] = ()) -> tuple[Path, StackConfig]:
+    """The run's configuration; ``vehicle``: one vehicle's overrides, applied last."""
     path = Path(args.config) if args.config else packaged_config('paper.yaml')
     overrides = list(args.overrides)
     if args.mode:
         overrides.append(f'plant.sim.pacing={args.mode}')
     if args.duration is not None:
         overrides.append(f'plant.sim.duration={float(args.duration)!r}')
-    return path, load_config(path, args.scenario, overrides)
+    return path, load_config(path, args.scenario, overrides + list(vehicle))
+
+
+def resolve_fleet(args: argparse.Namespace) -> tuple[Path, dict[str, StackConfig]]:
+    """Each vehicle's configuration by namespace (``--set``, then its ``--set-vehicle``)."""
+    vehicles = args.vehicles
+    if vehicles < 1:
+        raise ConfigError(f'--vehicles must be >= 1, got {vehicles}')
+    try:
+        per = graph.vehicle_overrides(args.vehicle_overrides, vehicles)
+    except ValueError as exc:
+        raise ConfigError(f'--set-vehicle: {exc}') from None
+    cfgs = {}
+    path = Path()
+    for k, ns in enumerate(graph.fleet_namespaces(vehicles, args.namespace), 1):
+        try:
+            path, cfgs[ns] = resolve_config(args, tuple(per[k]))
+        except ConfigError as exc:
+            if not per[k]:
+                raise
+            raise ConfigError(f'vehicle {k} ({ns}): {exc}') from None
+    return path, cfgs
 
 
 def _recorder_available() -> bool:
     return importlib.util.find_spec('wip_control.nodes.recorder') is not None
 
 
-class _Run:
-    """One bringup run; :meth:`execute` does the work, the caller prints."""
+@dataclass
+class Vehicle:
+    """One vehicle's stack in a run: a fleet has N, one per namespace, built the same way."""
 
-    def __init__(self, args: argparse.Namespace, cfg: StackConfig, run_dir: Path,
+    ns: str
+    cfg: StackConfig
+    clock: str  # its clock topic (/clock for a single vehicle)
+    prefix: str  # of its process names: '' for a single vehicle, 'wip2.' in a fleet
+    fqn: dict[str, str] = field(default_factory=dict)  # node name -> fully qualified name
+    collector: Collector | None = None
+    cpu: dict[str, float] = field(default_factory=dict)  # CPU s of its processes in the run
+    wall: float = 0.0
+
+    def proc(self, name: str) -> str:
+        """Name in the process group (and of the logs) of this vehicle's process ``name``."""
+        return self.prefix + name
+
+
+def make_vehicles(cfgs: dict[str, StackConfig], controller: str) -> list[Vehicle]:
+    """The vehicles of a run, by namespace (see :func:`resolve_fleet`)."""
+    fleet = len(cfgs) > 1
+    out = []
+    for ns, cfg in cfgs.items():
+        v = Vehicle(ns, cfg, graph.clock_topic(ns, len(cfgs)),
+                    ns.strip('/').replace('/', '_') + '.' if fleet else '')
+        v.fqn = {n.name: resolve(n.name, ns) for n in graph.nodes_for(controller)}
+        out.append(v)
+    return out
+
+
+class _Run:
+    """One bringup run of one or more vehicles; :func:`run` drives it, the caller prints."""
+
+    def __init__(self, args: argparse.Namespace, vehicles: list[Vehicle], run_dir: Path,
                  domain: int, out: Callable[[str], None]) -> None:
         self.args = args
-        self.cfg = cfg
+        self.vehicles = vehicles
         self.run_dir = run_dir
         self.domain = domain
         self.out = out
         self.ns = args.namespace
         self.nodes = graph.nodes_for(args.controller)
-        self.fqn = {n.name: resolve(n.name, self.ns) for n in self.nodes}
+        self.remote = remote_nodes(args)
         env = processes.ros_environment(domain, localhost_only=args.discovery == 'localhost')
         if args.discovery == 'subnet':
             env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SUBNET'
         self.env = env
         self.group = processes.ProcessGroup(run_dir / 'logs', env, sigint_timeout=STOP_TIMEOUT,
                                             sigterm_timeout=STOP_TIMEOUT)
-        self.collector: Collector | None = None
         self.bag: Path | None = None
         self.ready_file = run_dir / 'recorder_ready.json'
-        self.plant_proc = 'stack' if args.composed else 'plant'
         self.cpu: dict[str, float] = {}
+        self.wall = 0.0
+
+    def plant_proc(self, v: Vehicle) -> str:
+        return v.proc('stack' if self.args.composed else 'plant')
+
+    def make_collectors(self) -> None:
+        """One collector per vehicle, on one executor; with a recorder none subscribes to a
+        per-step topic (the summary is computed from the bag afterwards)."""
+        executor = None
+        for v in self.vehicles:
+            v.collector = Collector(v.ns, self.args.controller, per_step=self.bag is None,
+                                    executor=executor,
+                                    recorder_fqn=resolve('recorder', self.ns))
+            executor = v.collector.executor
+
+    def spin(self, seconds: float) -> None:
+        """Spin the collectors (one executor) for ``seconds``."""
+        collector = self.vehicles[0].collector
+        assert collector is not None
+        collector.spin(seconds)
 
     # -- helpers --
     def cpu_seconds(self) -> dict[str, float]:
@@ -381,8 +485,9 @@ class _Run:
             out[name] = (int(fields[11]) + int(fields[12])) / tick
         return out
 
-    def _dead(self) -> list[str]:
-        return [name for name, m in self.group.processes.items() if m.proc.poll() is not None]
+    def _dead(self, finished: Collection[str] = ()) -> list[str]:
+        return [name for name, m in self.group.processes.items()
+                if m.proc.poll() is not None and name not in finished]
 
     def _describe_death(self, name: str) -> str:
         m = self.group.processes[name]
@@ -390,61 +495,69 @@ class _Run:
         return f'{name} exited with status {m.proc.returncode}' + \
             (f'; its last output:\n{tail}' if tail else '')
 
-    def _wait(self, predicate: Callable[[], bool], timeout: float, what: str,
-              allow_exit: tuple[str, ...] = ()) -> None:
-        assert self.collector is not None
+    def _wait(self, predicate: Callable[[], bool], timeout: float, what: str) -> None:
         deadline = time.monotonic() + timeout
         while not predicate():
-            dead = [d for d in self._dead() if d not in allow_exit]
+            dead = self._dead()
             if dead:
                 raise BringupError('; '.join(self._describe_death(d) for d in dead))
             if time.monotonic() > deadline:
                 raise BringupError(f'timed out after {timeout:g} s waiting for {what}')
-            self.collector.spin(0.05)
+            self.spin(0.05)
 
     def _recorder_topics(self) -> list[str]:
         topics = [JOINT_STATES, ODOM, TILT_REFERENCE, WHEEL_TORQUE_CMD, CONTROLLER_STATE,
-                  'cmd_vel', '/clock']
+                  'cmd_vel']
         if self.args.controller == 'adaptive':
             topics.append(REFERENCE_MODEL)
-        return [resolve(t, self.ns) for t in topics]
+        return [name for v in self.vehicles
+                for name in [resolve(t, v.ns) for t in topics] + [v.clock]]
 
     # -- stages --
     def start_processes(self, params: Path) -> None:
         if self.bag is not None:
             from wip_control.bag.ready import read_ready_file
-            cmd = graph.command('recorder', [
-                '--ros-args', '-r', '__node:=recorder', '-r', f'__ns:={self.ns}',
-                '-p', f'output:={self.bag}', '-p', f'ready_file:={self.ready_file}',
-                '-p', f'run_parameters_file:={params}', '-p', 'use_sim_time:=true'])
-            self.group.start('recorder', cmd)
+            ros_args = ['--ros-args', '-r', '__node:=recorder', '-r', f'__ns:={self.ns}',
+                        '-p', f'output:={self.bag}', '-p', f'ready_file:={self.ready_file}',
+                        '-p', f'run_parameters_file:={params}']
+            if len(self.vehicles) == 1:
+                ros_args += ['-p', 'use_sim_time:=true']
+            else:  # no one sim time for N vehicles: log times on the system clock
+                ros_args += ['-p', 'use_sim_time:=false', '-p',
+                             f'topics:={json.dumps(self._recorder_topics() + ["/diagnostics"])}']
+            self.group.start('recorder', graph.command('recorder', ros_args))
             self._wait(lambda: (read_ready_file(self.ready_file) or {}).get('state')
                        == 'recording', 30.0, 'the recorder to open its bag')
-        if self.args.composed:
-            self.group.start('stack', [sys.executable, '-m', 'wip_control.tools.graph',
-                                       '--composed',
-                                       self.args.controller,
-                                       *graph.ros_arguments(None, str(params), self.ns)])
-            self.out(f'processes: stack (pid {self.group.processes["stack"].proc.pid})')
-            return
-        for node in self.nodes:
-            self.group.start(node.name, graph.command(
-                node.executable, graph.ros_arguments(node.name, str(params), self.ns)))
+        for v in self.vehicles:
+            self.start_vehicle(v, params)
         self.out('processes: ' + ', '.join(f'{n} (pid {m.proc.pid})'
                                            for n, m in self.group.processes.items()))
 
-    def wait_ready(self) -> None:
-        assert self.collector is not None
-        collector = self.collector
+    def start_vehicle(self, v: Vehicle, params: Path) -> None:
+        """Start one vehicle's stack in its namespace, on its clock."""
+        def ros(name: str | None) -> list[str]:
+            return graph.ros_arguments(name, str(params), v.ns, v.clock)
 
+        if self.args.composed:
+            self.group.start(v.proc('stack'), [sys.executable, '-m', 'wip_control.tools.graph',
+                                               '--composed', self.args.controller, *ros(None)])
+            return
+        for node in self.nodes:
+            if node.name not in self.remote:  # else started on another host
+                self.group.start(v.proc(node.name),
+                                 graph.command(node.executable, ros(node.name)))
+
+    def _vehicle_ready(self, v: Vehicle) -> bool:
+        c = v.collector
+        assert c is not None
+        return c.subscribed() and all(c.node_ready(f) for f in v.fqn.values()) and \
+            not any(c.unmatched(f) for f in v.fqn.values())
+
+    def wait_ready(self) -> None:
         def everything_ready() -> bool:
-            if not collector.subscribed():
-                return False
-            if not all(collector.node_ready(f) for f in self.fqn.values()):
-                return False
             # Both directions of every match: each publisher has matched every subscriber
-            # (the recorder and the collector included) before the plant's first step.
-            if any(collector.unmatched(f) for f in self.fqn.values()):
+            # (the recorder and the collectors included) before the plants' first step.
+            if not all(self._vehicle_ready(v) for v in self.vehicles):
                 return False
             if self.bag is not None:
                 from wip_control.bag.ready import recording_with_publishers
@@ -453,114 +566,141 @@ class _Run:
             return True
 
         try:
-            self._wait(everything_ready, self.cfg.plant.start_timeout, 'every node to be ready')
+            self._wait(everything_ready, max(v.cfg.plant.start_timeout for v in self.vehicles),
+                       'every node to be ready')
         except BringupError as exc:
             if 'timed out' not in str(exc):
                 raise
-            waiting = [f for f in self.fqn.values() if not collector.node_ready(f)]
             detail = []
-            if waiting:
-                detail.append('not ready: ' + ', '.join(
-                    f'{f} ({collector.statuses[f][1]})' if f in collector.statuses
-                    else f'{f} (no /diagnostics)' for f in waiting))
-            if not collector.subscribed():
-                detail.append('no publisher seen on ' + ', '.join(collector.unsubscribed()))
-            for f in self.fqn.values():
-                if collector.unmatched(f):
-                    detail.append(f'{f} has not matched every subscriber of '
-                                  + ', '.join(collector.unmatched(f)))
+            for v in self.vehicles:
+                collector = v.collector
+                assert collector is not None
+                waiting = [f for f in v.fqn.values() if not collector.node_ready(f)]
+                if waiting:
+                    detail.append('not ready: ' + ', '.join(
+                        f'{f} ({collector.statuses[f][1]})' if f in collector.statuses
+                        else f'{f} (no /diagnostics)' for f in waiting))
+                if not collector.subscribed():
+                    detail.append('no publisher seen on ' + ', '.join(
+                        resolve(t, v.ns) for t in collector.unsubscribed()))
+                for f in v.fqn.values():
+                    if collector.unmatched(f):
+                        detail.append(f'{f} has not matched every subscriber of '
+                                      + ', '.join(collector.unmatched(f)))
             raise BringupError(f'{exc}: ' + '; '.join(detail)) from None
 
     def run_until_end(self) -> None:
-        assert self.collector is not None
-        collector = self.collector
-        steps = self.cfg.plant.sim.steps
-        stall = max(MIN_STALL_TIMEOUT, 3.0 * self.cfg.plant.lockstep_timeout)
-        ok, message = collector.call_trigger(resolve('plant/start', self.ns), 10.0)
-        if not ok:
-            raise BringupError(f'plant refused to start: {message}')
+        for v in self.vehicles:
+            assert v.collector is not None
+            ok, message = v.collector.call_trigger(resolve('plant/start', v.ns), 10.0)
+            if not ok:
+                raise BringupError(f'{v.fqn["plant"]} refused to start: {message}')
         t0 = time.monotonic()
         cpu0, own0 = self.cpu_seconds(), time.process_time()
         last = dict(cpu0)
-        count, last_change = 0, time.monotonic()
-        finished_at: float | None = None
-        self.out(f'started: {steps + 1} states, {self.cfg.plant.sim.pacing} pacing')
-        plant = self.group.processes[self.plant_proc]
-        while plant.proc.poll() is None:
-            dead = self._dead()
+        first = self.vehicles[0].cfg.plant.sim
+        self.out(f'started: {first.steps + 1} states, {first.pacing} pacing'
+                 + (f', {len(self.vehicles)} vehicles' if len(self.vehicles) > 1 else ''))
+        counts = {v.ns: (0, time.monotonic()) for v in self.vehicles}
+        finished_at: dict[str, float] = {}
+        finished: set[str] = set()  # plants that ended with status 0
+        running = list(self.vehicles)
+        while running:
+            # Sampled every pass (50 ms): a plant's CPU time is unreadable once it exited.
+            last.update(self.cpu_seconds())
+            dead = self._dead(finished)
+            for v in list(running):
+                name = self.plant_proc(v)
+                code = self.group.processes[name].proc.poll()
+                if code is None:
+                    continue
+                if code != 0:
+                    raise BringupError(self._describe_death(name))
+                finished.add(name)
+                running.remove(v)
+                v.wall = time.monotonic() - t0
+                v.cpu = {k: last[k] - cpu0[k] for k in cpu0 if k in last and
+                         (not v.prefix or k.startswith(v.prefix))}
+            dead = [d for d in dead if d not in finished]
             if dead:
                 raise BringupError('; '.join(self._describe_death(d) for d in dead))
-            # Sampled every pass (50 ms): the plant's CPU time is unreadable once it exited.
-            last.update(self.cpu_seconds())
-            n = collector.progress()
-            if collector.at_finish is not None:  # it reported its end and is exiting
-                finished_at = finished_at or time.monotonic()
-                if time.monotonic() - finished_at > EXIT_TIMEOUT:
-                    raise BringupError(f'the plant reported the end of its run but had not '
-                                       f'exited {EXIT_TIMEOUT:g} s later')
-            elif n != count:
-                count, last_change = n, time.monotonic()
-            elif time.monotonic() - last_change > stall:
-                raise BringupError(f'run stalled: no new joint_states for {stall:g} s after '
-                                   f'{count} states')
-            collector.spin(0.05)
+            for v in running:
+                assert v.collector is not None
+                n = v.collector.progress()
+                count, last_change = counts[v.ns]
+                stall = max(MIN_STALL_TIMEOUT, 3.0 * v.cfg.plant.lockstep_timeout)
+                if v.collector.at_finish is not None:  # it reported its end and is exiting
+                    since = finished_at.setdefault(v.ns, time.monotonic())
+                    if time.monotonic() - since > EXIT_TIMEOUT:
+                        raise BringupError(f'{v.fqn["plant"]} reported the end of its run but '
+                                           f'had not exited {EXIT_TIMEOUT:g} s later')
+                elif n != count:
+                    counts[v.ns] = (n, time.monotonic())
+                elif time.monotonic() - last_change > stall:
+                    raise BringupError(f'{v.ns}: run stalled: no new joint_states for '
+                                       f'{stall:g} s after {count} states')
+            if running:
+                self.spin(0.05)
         self.wall = time.monotonic() - t0
         self.cpu = {k: last[k] - cpu0[k] for k in cpu0 if k in last}
         self.cpu['bringup'] = time.process_time() - own0
-        if plant.proc.returncode != 0:
-            raise BringupError(self._describe_death(self.plant_proc))
-        if collector.per_step:
-            self._drain_collector()
-        elif self.bag is not None:
+        if len(self.vehicles) == 1:  # its processes are the run's
+            self.vehicles[0].cpu = dict(self.cpu)
+        if self.bag is None:
+            self._drain_collectors()
+        else:
             self._drain_recorder()
 
-    def _drain_collector(self) -> None:
-        """The plant ended after the torque of its last state: take what is still in flight."""
-        assert self.collector is not None
-        collector = self.collector
+    def _drain_collectors(self) -> None:
+        """The plants ended after the torque of their last state: take what is in flight."""
         headers = cdr.HeaderCache()
-        last_ns = self.cfg.plant.sim.steps * self.cfg.plant.sim.period_ns
-        lockstep = self.cfg.plant.sim.pacing == 'lockstep'
+        lockstep = all(v.cfg.plant.sim.pacing == 'lockstep' for v in self.vehicles)
         deadline = time.monotonic() + (DRAIN_TIMEOUT if lockstep else 0.5)
 
-        def have_last() -> bool:
-            for buf in reversed(collector.raw[CONTROLLER_STATE][-10:]):
+        def have_last(v: Vehicle) -> bool:
+            assert v.collector is not None
+            last_ns = v.cfg.plant.sim.steps * v.cfg.plant.sim.period_ns
+            for buf in reversed(v.collector.raw[CONTROLLER_STATE][-10:]):
                 t_ns = array_stamp_ns(buf, headers)
                 if t_ns is not None and t_ns >= last_ns:
                     return True
             return False
 
-        while time.monotonic() < deadline and not (lockstep and have_last()):
-            collector.spin(0.05)
-        collector.spin(0.1)
+        while time.monotonic() < deadline and not (
+                lockstep and all(have_last(v) for v in self.vehicles)):
+            self.spin(0.05)
+        self.spin(0.1)
 
     def _drain_recorder(self) -> None:
         """Wait until the recorder's reports (``/diagnostics``, every second) show the last
         answers written: in lockstep one ``controller_state`` and one ``wheel_torque_cmd`` per
-        state, ``step + 1`` of each by the plant's final report; in realtime, counts that no
-        longer grow between two reports. Then the bag holds the run. At most
+        state of every vehicle, ``step + 1`` of each by its plant's final report; in realtime,
+        counts that no longer grow between two reports. Then the bag holds the run. At most
         :data:`DRAIN_TIMEOUT` plus one report period."""
-        assert self.collector is not None
-        collector = self.collector
-        topics = [resolve(t, self.ns) for t in (CONTROLLER_STATE, WHEEL_TORQUE_CMD)]
-        expected = collector.plant_step() + 1
-        lockstep = self.cfg.plant.sim.pacing == 'lockstep'
+        collector = self.vehicles[0].collector
+        assert collector is not None  # every collector sees the recorder's reports
+        expected = {}
+        for v in self.vehicles:
+            assert v.collector is not None
+            for t in (CONTROLLER_STATE, WHEEL_TORQUE_CMD):
+                expected[resolve(t, v.ns)] = v.collector.plant_step() + 1
+        lockstep = all(v.cfg.plant.sim.pacing == 'lockstep' for v in self.vehicles)
         deadline = time.monotonic() + DRAIN_TIMEOUT + RECORDER_REPORT_PERIOD
         reports, previous = collector.recorder_reports, None
-        counts = [collector.recorded(t) for t in topics]
+        counts = {t: collector.recorded(t) for t in expected}
         while time.monotonic() < deadline:
-            counts = [collector.recorded(t) for t in topics]
-            if lockstep and min(counts) >= expected:
+            counts = {t: collector.recorded(t) for t in expected}
+            if lockstep and all(counts[t] >= n for t, n in expected.items()):
                 return
             if not lockstep and collector.recorder_reports != reports:
                 reports = collector.recorder_reports
                 if counts == previous:
                     return
                 previous = counts
-            collector.spin(0.05)
-        self.out(f'warning: the recorder reported {counts} messages on {", ".join(topics)} '
-                 f'after the plant ended (expected {expected}): the bag may lack the last '
-                 'answers')
+            self.spin(0.05)
+        short = {t: f'{counts[t]}/{n}' for t, n in expected.items() if counts[t] < n}
+        self.out(f'warning: the recorder reported {short or counts} messages after the plants '
+                 'ended: the bag may lack the last answers')
 
     def hurry(self, signum: int, frame: Any) -> None:
         """SIGINT while stopping (a second Ctrl-C): SIGKILL what still runs, no traceback."""
@@ -581,15 +721,46 @@ class _Run:
         return stopped
 
 
+def _vehicle_result(v: Vehicle, statuses: dict[str, tuple[int, str, dict[str, str]]],
+                    raw: dict[str, list[bytes]], npz: Path) -> dict[str, Any]:
+    """One vehicle's part of the report: plant statistics, counters, collected steps, metrics
+    (the per-step arrays are saved to ``npz``)."""
+    result: dict[str, Any] = {'plant': statuses.get(v.fqn['plant'], (0, '', {}))[2],
+                              'counters': {}, 'steps': 0, 'metrics': {}, 'cpu_s': v.cpu,
+                              'collected': 0, 'incomplete': 0}
+    for name, fqn in v.fqn.items():
+        if fqn in statuses:
+            values = statuses[fqn][2]
+            result['counters'][name] = {k: values.get(k, '0') for k in COUNTERS}
+    if raw:
+        cfg = v.cfg
+        collected = assemble(raw, Geometry(R=cfg.plant.vehicle.R, d=cfg.plant.vehicle.d))
+        collected.save(npz)
+        result['steps'] = len(collected.t_ns)
+        result['incomplete'] = collected.incomplete
+        if result['steps']:
+            fell = result['plant'].get('fell') == 'true' or bool(
+                np.any(np.abs(collected.signals['tilt']) > cfg.plant.sim.fall_tilt))
+            eps = cfg.adaptive_controller.adaptive.boundary_width \
+                if np.all(np.isfinite(collected.signals['z_yaw'])) else None
+            result['metrics'] = compute_metrics(collected.signals, fell, eps)
+    return result
+
+
 def run(args: argparse.Namespace, out: Callable[[str], None] = print) -> RunReport:
     """One bringup run (see the module docstring); never raises for a failed run."""
-    cfg_path, cfg = resolve_config(args)  # ConfigError: the caller reports it
+    cfg_path, cfgs = resolve_fleet(args)  # ConfigError: the caller reports it
+    remote_nodes(args)
+    vehicles = make_vehicles(cfgs, args.controller)
+    cfg = vehicles[0].cfg
     run_dir = claim_run_dir(args.run_dir or default_run_dir(args.scenario, args.controller),
                             explicit=args.run_dir is not None)
     extra = graph.plant_extra(False)
     if args.clock_period is not None:
         extra['plant']['clock_period'] = float(args.clock_period)
-    params = graph.write_params(cfg, run_dir / 'params.yaml', extra)
+    params = run_dir / 'params.yaml'
+    import yaml
+    params.write_text(yaml.safe_dump(graph.fleet_params_document(cfgs, extra), sort_keys=False))
     lease = processes.allocate_domain_id() if args.isolated else None
     domain = lease.domain_id if lease else int(os.environ.get('ROS_DOMAIN_ID', '0') or 0)
     report = RunReport(False, '', run_dir)
@@ -599,12 +770,14 @@ def run(args: argparse.Namespace, out: Callable[[str], None] = print) -> RunRepo
         record = False
     if record:
         report.bag = str(args.record or run_dir / 'bag')
+    fleet = len(vehicles) > 1
     out(f'wip-bringup: {cfg_path}  scenario={args.scenario or "-"}  '
         f'controller={args.controller}  mode={cfg.plant.sim.pacing}  '
         f'duration={cfg.plant.sim.duration:g} s  domain={domain}'
         f'{" (isolated)" if lease else ""}, {args.discovery} discovery'
-        f'{", composed" if args.composed else ""}')
-    the_run = _Run(args, cfg, run_dir, domain, out)
+        f'{", composed" if args.composed else ""}'
+        + (f', {len(vehicles)} vehicles: {", ".join(v.ns for v in vehicles)}' if fleet else ''))
+    the_run = _Run(args, vehicles, run_dir, domain, out)
     the_run.bag = Path(report.bag) if record else None
     # This process's own ROS context: same domain and discovery as the children.
     for key in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_STATIC_PEERS'):
@@ -612,9 +785,10 @@ def run(args: argparse.Namespace, out: Callable[[str], None] = print) -> RunRepo
             os.environ[key] = the_run.env[key]
     import rclpy
     rclpy.init(args=[], domain_id=domain)
+    raws: dict[str, dict[str, list[bytes]]] = {}
+    statuses: dict[str, tuple[int, str, dict[str, str]]] = {}
     try:
-        the_run.collector = Collector(args.namespace, args.controller,
-                                      per_step=the_run.bag is None)
+        the_run.make_collectors()
         the_run.start_processes(params)
         the_run.wait_ready()
         the_run.run_until_end()
@@ -630,19 +804,14 @@ def run(args: argparse.Namespace, out: Callable[[str], None] = print) -> RunRepo
         finally:
             signal.signal(signal.SIGINT, previous)
         report.cpu = the_run.cpu
-        collector = the_run.collector
-        if collector is not None:
-            statuses = dict(collector.statuses)
-            statuses.update(collector.at_finish or {})
-            report.plant = statuses.get(the_run.fqn['plant'], (0, '', {}))[2]
-            for name, fqn in the_run.fqn.items():
-                if fqn in statuses:
-                    values = statuses[fqn][2]
-                    report.counters[name] = {k: values.get(k, '0') for k in COUNTERS}
-            raw = collector.raw if collector.per_step else {}
-            collector.close()
-        else:
-            raw = {}
+        for v in vehicles:  # every collector sees every node's /diagnostics
+            if v.collector is not None:
+                statuses.update(v.collector.statuses)
+        for v in vehicles:
+            if v.collector is not None:
+                statuses.update(v.collector.at_finish or {})
+                raws[v.ns] = v.collector.raw if v.collector.per_step else {}
+                v.collector.close()
         rclpy.try_shutdown()
         if lease is not None:
             lease.release()
@@ -666,67 +835,88 @@ def run(args: argparse.Namespace, out: Callable[[str], None] = print) -> RunRepo
     if report.ok and not record_complete:
         report.ok = False
         report.message = 'the record is incomplete'
-    if the_run.bag is not None and not raw and collector is not None and the_run.bag.exists():
-        try:
-            raw = raw_from_bag(the_run.bag, args.namespace)
+    if the_run.bag is not None and the_run.bag.exists() and \
+            all(v.collector is not None for v in vehicles):
+        try:  # a recorded run: the summary comes from the bag
+            raws = {v.ns: raw_from_bag(the_run.bag, v.ns) for v in vehicles}
         except Exception as exc:  # noqa: BLE001 - any unreadable bag: say so, keep the report
             if report.ok:
                 report.ok = False
                 report.message = f'cannot read the run back from the bag: {exc}'
-    if raw:
-        geometry = Geometry(R=cfg.plant.vehicle.R, d=cfg.plant.vehicle.d)
-        collected = assemble(raw, geometry)
-        collected.save(run_dir / 'collected.npz')
-        report.steps = len(collected.t_ns)
-        if report.steps:
-            fell = report.plant.get('fell') == 'true' or bool(
-                np.any(np.abs(collected.signals['tilt']) > cfg.plant.sim.fall_tilt))
-            eps = cfg.adaptive_controller.adaptive.boundary_width \
-                if np.all(np.isfinite(collected.signals['z_yaw'])) else None
-            report.metrics = compute_metrics(collected.signals, fell, eps)
+    for v in vehicles:
+        npz = run_dir / ('collected.npz' if not fleet else f'collected_{v.prefix[:-1]}.npz')
+        result = _vehicle_result(v, statuses, raws.get(v.ns, {}), npz)
+        result['wall_s'] = v.wall
+        report.vehicles[v.ns] = result
         # Lockstep answers every state; in realtime a node that falls behind skips states.
-        if report.ok and cfg.plant.sim.pacing == 'lockstep' and \
-                report.steps != cfg.plant.sim.steps + 1 and report.plant.get('fell') != 'true':
+        sim = v.cfg.plant.sim
+        if raws.get(v.ns) and report.ok and sim.pacing == 'lockstep' and \
+                result['steps'] != sim.steps + 1 and result['plant'].get('fell') != 'true':
             report.ok = False
-            report.message = (f'collected {report.steps} complete steps of '
-                              f'{cfg.plant.sim.steps + 1} ({collected.incomplete} incomplete)')
-    (run_dir / 'summary.json').write_text(json.dumps({
+            report.message = (f'{v.ns + ": " if fleet else ""}collected {result["steps"]} '
+                              f'complete steps of {sim.steps + 1} '
+                              f'({result["incomplete"]} incomplete)')
+    if not fleet:
+        single = report.vehicles[vehicles[0].ns]
+        report.steps, report.metrics = single['steps'], single['metrics']
+        report.plant, report.counters = single['plant'], single['counters']
+    document = {
         'ok': report.ok, 'message': report.message, 'steps': report.steps,
         'metrics': report.metrics, 'plant': report.plant, 'counters': report.counters,
         'stopped': report.stopped, 'bag': report.bag, 'record': report.record,
         'cpu_s': report.cpu,
-        'controller': args.controller, 'mode': cfg.plant.sim.pacing, 'domain': domain},
-        indent=2, sort_keys=True) + '\n')
+        'controller': args.controller, 'mode': cfg.plant.sim.pacing, 'domain': domain}
+    if fleet:
+        document['vehicles'] = report.vehicles
+    (run_dir / 'summary.json').write_text(json.dumps(document, indent=2, sort_keys=True) + '\n')
     return report
+
+
+def _graph_line(p: dict[str, str]) -> str:
+    line = (f'{p.get("step", "?")}/{p.get("steps_total", "?")} steps in '
+            f'{p.get("wall_s", "?")} s wall: {p.get("steps_per_s", "?")} steps/s, '
+            f'real-time factor {p.get("rtf", "?")}')
+    if 'jitter_p50_us' in p:
+        line += (f'; period jitter p50 {p["jitter_p50_us"]} us, p99 {p["jitter_p99_us"]} us'
+                 f', overruns {p.get(OVERRUNS, "0")}')
+    if 'cmd_age_p50_ms' in p:
+        line += f'; command age p50 {p["cmd_age_p50_ms"]} ms, max {p["cmd_age_max_ms"]} ms'
+    return line
 
 
 def format_summary(report: RunReport, name: str) -> str:
     lines = []
-    if report.metrics:
+    fleet = len(report.vehicles) > 1
+    if fleet:
+        rows = {f'{name} {ns}': r['metrics'] for ns, r in report.vehicles.items()
+                if r['metrics']}
+        if rows:
+            lines.append(format_table(rows))
+    elif report.metrics:
         lines.append(format_table({name: report.metrics}))
-    p = report.plant
-    if p:
-        line = (f'graph: {p.get("step", "?")}/{p.get("steps_total", "?")} steps in '
-                f'{p.get("wall_s", "?")} s wall: {p.get("steps_per_s", "?")} steps/s, '
-                f'real-time factor {p.get("rtf", "?")}')
-        if 'jitter_p50_us' in p:
-            line += (f'; period jitter p50 {p["jitter_p50_us"]} us, p99 {p["jitter_p99_us"]} us'
-                     f', overruns {p.get(OVERRUNS, "0")}')
-        if 'cmd_age_p50_ms' in p:
-            line += f'; command age p50 {p["cmd_age_p50_ms"]} ms, max {p["cmd_age_max_ms"]} ms'
-        lines.append(line)
-    if report.counters:
-        totals = {k: sum(int(c.get(k, '0') or 0) for c in report.counters.values())
-                  for k in COUNTERS}
-        lines.append('counters: ' + ', '.join(f'{k} {v}' for k, v in totals.items()))
-    if report.cpu and report.steps:
-        lines.append('CPU per step (us): ' + ', '.join(
-            f'{n} {1e6 * c / report.steps:.0f}' for n, c in report.cpu.items()))
+    for ns, r in report.vehicles.items():
+        label = f'graph {ns}' if fleet else 'graph'
+        if r['plant']:
+            lines.append(f'{label}: {_graph_line(r["plant"])}')
+        if r['counters']:
+            totals = {k: sum(int(c.get(k, '0') or 0) for c in r['counters'].values())
+                      for k in COUNTERS}
+            lines.append(('counters' + (f' {ns}' if fleet else '') + ': ')
+                         + ', '.join(f'{k} {v}' for k, v in totals.items()))
+        if r['cpu_s'] and r['steps']:
+            lines.append('CPU per step (us)' + (f' {ns}' if fleet else '') + ': ' + ', '.join(
+                f'{n} {1e6 * c / r["steps"]:.0f}' for n, c in r['cpu_s'].items()))
+    shared = {n: c for n, c in report.cpu.items() if n in ('recorder', 'bringup')}
+    steps = sum(r['steps'] for r in report.vehicles.values())
+    if fleet and shared and steps:
+        lines.append("CPU per step (us, over all vehicles' steps): " + ', '.join(
+            f'{n} {1e6 * c / steps:.0f}' for n, c in shared.items()))
     if report.stopped:
         lines.append('stopped: ' + ', '.join(f'{n}: {h}' for n, h in report.stopped.items()))
     if report.record:
         lines.append(report.record)
-    lines.append(f'run directory: {report.run_dir} (params.yaml, logs/, collected.npz, '
+    lines.append(f'run directory: {report.run_dir} (params.yaml, logs/, collected'
+                 f'{"_<vehicle>" if fleet else ""}.npz, '
                  f'summary.json{", bag: " + report.bag if report.bag else ""})')
     if not report.ok:
         lines.append(f'FAILED: {report.message}')

@@ -21,7 +21,7 @@ from typing import Any, NamedTuple
 
 from wip_control.core.config import CONTROLLERS, params_document, StackConfig
 from wip_control.tools.executables import ROS_EXECUTABLES
-from wip_control.wire.layouts import DEFAULT_NAMESPACE
+from wip_control.wire.layouts import CLOCK, DEFAULT_NAMESPACE
 
 #: ``ros2 run wip_control <name>`` -> entry point (the one table, also read by ``setup.py``).
 EXECUTABLES: dict[str, str] = ROS_EXECUTABLES
@@ -95,10 +95,88 @@ def plant_extra(autostart: bool, wait_for_nodes: list[str] | None = None) -> dic
 
 
 def ros_arguments(name: str | None, params_file: str,
-                  namespace: str = DEFAULT_NAMESPACE) -> list[str]:
-    """``--ros-args`` of one node (``name``) or of a composed graph (``None``)."""
+                  namespace: str = DEFAULT_NAMESPACE, clock: str = CLOCK) -> list[str]:
+    """``--ros-args`` of one node (``name``) or of a composed graph (``None``); ``clock``
+    other than ``/clock`` remaps the node's ``/clock`` there (a vehicle of a fleet)."""
     node = ['-r', f'__node:={name}'] if name is not None else []
-    return ['--ros-args', *node, '-r', f'__ns:={namespace}', '--params-file', str(params_file)]
+    remap = ['-r', f'{CLOCK}:={clock}'] if clock != CLOCK else []
+    return ['--ros-args', *node, '-r', f'__ns:={namespace}', *remap,
+            '--params-file', str(params_file)]
+
+
+# ---------------------------------------------------------------------------------------------
+# A fleet: N complete stacks, one per namespace.
+#
+# Time: every node but the plant runs on the ROS clock of ``/clock`` (``use_sim_time``), and
+# the nodes check the stamps they receive against it (a state more than
+# ``plausibility.stamp_horizon`` ahead of the node's clock is rejected). N plants in lockstep
+# step independently (each waits for its own torques), so their times differ: one global
+# ``/clock`` would be wrong for every vehicle but its owner. Each vehicle therefore has its own
+# clock topic ``<namespace>/clock``: its plant publishes there and each of its nodes reads it
+# (``-r /clock:=<namespace>/clock``); a single vehicle keeps ``/clock``.
+
+def fleet_namespaces(vehicles: int, namespace: str = DEFAULT_NAMESPACE) -> list[str]:
+    """Namespaces of ``vehicles`` stacks: ``[namespace]`` for one, else ``namespace1..N``."""
+    if vehicles < 1:
+        raise ValueError(f'vehicles must be >= 1, got {vehicles}')
+    if vehicles == 1:
+        return [namespace]
+    return [f'{namespace.rstrip("/")}{k}' for k in range(1, vehicles + 1)]
+
+
+def clock_topic(namespace: str, vehicles: int) -> str:
+    """The clock topic of the vehicle in ``namespace`` (``/clock`` for a single vehicle)."""
+    return CLOCK if vehicles == 1 else f'{namespace.rstrip("/")}{CLOCK}'
+
+
+def vehicle_overrides(pairs: list[tuple[str, str]] | list[list[str]],
+                      vehicles: int) -> dict[int, list[str]]:
+    """``[('2', 'plant.vehicle.M=16.0'), ...]`` -> ``{2: ['plant.vehicle.M=16.0'], ...}``.
+
+    Raises ``ValueError`` for a vehicle number that is not an integer in ``1..vehicles``.
+    """
+    out: dict[int, list[str]] = {k: [] for k in range(1, vehicles + 1)}
+    for number, text in pairs:
+        try:
+            k = int(number)
+        except ValueError:
+            raise ValueError(f'vehicle number {number!r} is not an integer') from None
+        if k not in out:
+            raise ValueError(f'vehicle {k} does not exist (vehicles 1..{vehicles})')
+        out[k].append(text)
+    return out
+
+
+def fleet_params_document(cfgs: dict[str, StackConfig],
+                          extra: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
+    """One params file for a fleet: a section ``<namespace>/<node>`` per vehicle and node.
+
+    rcl applies a section only to the node of exactly that name, so every node of every
+    vehicle can be given the same file; a single vehicle gets :func:`params_file_document`
+    (``/**/<node>``, valid in any namespace). :func:`vehicle_sections` splits it again.
+    """
+    if len(cfgs) == 1:
+        return params_file_document(next(iter(cfgs.values())), extra)
+    doc = {}
+    for ns, cfg in cfgs.items():
+        for key, section in params_file_document(cfg, extra).items():
+            doc[ns.rstrip('/') + '/' + key[len(PARAMS_KEY_PREFIX):]] = section
+    return doc
+
+
+def vehicle_sections(doc: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """A fleet params document split per namespace, each with ``/**/<node>`` keys (loadable by
+    :func:`wip_control.core.config.load_config`); a single-vehicle document gives ``{'': doc}``.
+    """
+    out: dict[str, dict[str, Any]] = {}
+    for key, section in doc.items():
+        ns, _, node = str(key).rpartition('/')
+        if ns in ('', '/**'):
+            ns = ''
+        if key == '/**':  # parameters for every node (use_sim_time)
+            continue
+        out.setdefault(ns, {})[PARAMS_KEY_PREFIX + node] = section
+    return out
 
 
 def command(executable: str, ros_args: list[str]) -> list[str]:

@@ -2,6 +2,11 @@
 
     wip-plot BAG [BAG ...] --out DIR [--names NAME ...] [--config FILE]
 
+A bag of several vehicles (``wip-bringup --vehicles N``: topics ``/wip1/...``, ``/wip2/...``)
+gives one run per vehicle, named ``<name> /wipK``: every vehicle on the figures in ``DIR`` (one
+line each), each vehicle alone in ``DIR/<name>_wipK/``, one metrics row each; each vehicle's
+geometry and fall limit come from its own section of the stored parameters.
+
 Each bag is turned into the same signals as the in-process loop
 (:data:`wip_control.core.signals.SIGNALS`) by the assembler that ``wip-bringup`` uses too
 (:class:`wip_control.wire.signals.SignalAssembler`): ``joint_states`` gives yaw, forward
@@ -43,19 +48,43 @@ from wip_sim.kinematics import Measurement
 RUN_PARAMETERS_KEY = 'wip_control.run_parameters'
 
 
+def vehicle_namespaces(reader: BagReader) -> list[str]:
+    """Namespaces of the vehicles in a bag (one per ``*/joint_states``), sorted."""
+    found = sorted(name[:-len(JOINT_STATES) - 1] for name in reader.topics
+                   if name.endswith('/' + JOINT_STATES))
+    if not found:
+        raise BagError(f'{reader.path}: no */{JOINT_STATES} topic; topics: '
+                       f'{sorted(reader.topics)}')
+    return found
+
+
 def _namespace(reader: BagReader) -> str:
-    for name in reader.topics:
-        if name.endswith('/' + JOINT_STATES):
-            return name[:-len(JOINT_STATES) - 1]
-    raise BagError(f'{reader.path}: no */{JOINT_STATES} topic; topics: {sorted(reader.topics)}')
+    return vehicle_namespaces(reader)[0]
 
 
-def run_config(reader: BagReader, fallback: str | Path | None = None) -> StackConfig:
-    """The run's configuration: parameters stored in the bag, else ``fallback``."""
+def run_config(reader: BagReader, fallback: str | Path | None = None,
+               namespace: str | None = None) -> StackConfig:
+    """The run's configuration: parameters stored in the bag, else ``fallback``.
+
+    A fleet's parameters hold one section per vehicle (``/wip2/plant``): ``namespace`` picks
+    the vehicle's (see :func:`wip_control.tools.graph.vehicle_sections`).
+    """
     text = ''
     if reader.metadata is not None:
         text = reader.metadata.custom_data.get(RUN_PARAMETERS_KEY, '')
     if text:
+        import yaml
+
+        from wip_control.tools.graph import vehicle_sections
+        try:
+            sections = vehicle_sections(yaml.safe_load(text) or {})
+        except (yaml.YAMLError, AttributeError):
+            sections = {}
+        if len(sections) > 1 or (namespace is not None and namespace in sections):
+            if namespace not in sections:
+                raise BagError(f'{reader.path}: the run parameters hold vehicles '
+                               f'{sorted(sections)}, not {namespace!r}')
+            text = yaml.safe_dump(sections[namespace], sort_keys=False)
         with tempfile.NamedTemporaryFile('w', suffix='.yaml', delete=False) as f:
             f.write(text)
         try:  # node-level ROS parameters (e.g. the plant's autostart) are not the model's
@@ -84,17 +113,23 @@ def _stamp_ns(msg: Any) -> int:
 
 
 def bag_steps(path: str | Path, config: str | Path | None = None, *,
-              skip_corrupt: bool = False) -> tuple[RunSteps, StackConfig]:
+              skip_corrupt: bool = False,
+              namespace: str | None = None) -> tuple[RunSteps, StackConfig]:
     """Per-step data of one recorded run (:mod:`wip_control.wire.signals`) and its config.
 
-    A bag with CRC mismatches is an error (:class:`~wip_control.bag.reader.BagCorruptError`)
-    unless ``skip_corrupt``: then its bad chunks are left out with a warning on stderr.
+    ``namespace``: the vehicle of a fleet's bag (default: the first, see
+    :func:`vehicle_namespaces`). A bag with CRC mismatches is an error
+    (:class:`~wip_control.bag.reader.BagCorruptError`) unless ``skip_corrupt``: then its bad
+    chunks are left out with a warning on stderr.
     """
     with BagReader(path, skip_corrupt=skip_corrupt) as reader:
         for problem in reader.corruption:
             print(f'wip-plot: warning: {path}: skipped {problem}', file=sys.stderr, flush=True)
-        cfg = run_config(reader, config)
-        ns = _namespace(reader)
+        ns = namespace if namespace is not None else _namespace(reader)
+        if f'{ns}/{JOINT_STATES}' not in reader.topics:
+            raise BagError(f'{path}: no vehicle {ns!r} (vehicles: '
+                           f'{", ".join(vehicle_namespaces(reader))})')
+        cfg = run_config(reader, config, ns)
         geometry = cfg.trajectory_generator.geometry  # what the controllers reconstruct with
         has_odom = f'{ns}/{ODOM}' in reader.topics
         assembler = SignalAssembler(geometry, odom=has_odom)
@@ -120,10 +155,11 @@ def bag_steps(path: str | Path, config: str | Path | None = None, *,
 
 
 def bag_signals(path: str | Path, config: str | Path | None = None, *,
-                skip_corrupt: bool = False) -> tuple[dict[str, np.ndarray], bool, StackConfig]:
-    """Signals of one recorded run (:data:`~wip_control.core.signals.SIGNALS`), whether it
-    fell, and its config."""
-    steps, cfg = bag_steps(path, config, skip_corrupt=skip_corrupt)
+                skip_corrupt: bool = False, namespace: str | None = None
+                ) -> tuple[dict[str, np.ndarray], bool, StackConfig]:
+    """Signals of one recorded run (:data:`~wip_control.core.signals.SIGNALS`) of the vehicle
+    in ``namespace`` (default the first), whether it fell, and its config."""
+    steps, cfg = bag_steps(path, config, skip_corrupt=skip_corrupt, namespace=namespace)
     signals = steps.signals
     fell = bool(np.any(np.abs(signals['tilt']) > cfg.plant.sim.fall_tilt))
     return signals, fell, cfg
@@ -148,18 +184,28 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f'run names must differ: {names}')
     runs: dict[str, dict[str, np.ndarray]] = {}
     metrics: dict[str, dict[str, Any]] = {}
+    fleets: dict[str, str] = {}  # run name -> subdirectory of its own figures (fleet bags)
     try:
         for name, bag in zip(names, args.bags):
-            signals, fell, cfg = bag_signals(bag, args.config, skip_corrupt=args.skip_corrupt)
-            runs[name] = signals
-            eps = cfg.adaptive_controller.adaptive.boundary_width \
-                if np.all(np.isfinite(signals['z_yaw'])) else None
-            metrics[name] = compute_metrics(signals, fell, eps)
+            with BagReader(bag, skip_corrupt=True) as reader:
+                vehicles = vehicle_namespaces(reader)
+            for ns in vehicles:  # a fleet's bag: one run per vehicle
+                run = name if len(vehicles) == 1 else f'{name} {ns}'
+                signals, fell, cfg = bag_signals(bag, args.config,
+                                                 skip_corrupt=args.skip_corrupt, namespace=ns)
+                runs[run] = signals
+                eps = cfg.adaptive_controller.adaptive.boundary_width \
+                    if np.all(np.isfinite(signals['z_yaw'])) else None
+                metrics[run] = compute_metrics(signals, fell, eps)
+                if len(vehicles) > 1:
+                    fleets[run] = f'{name}_{ns.strip("/").replace("/", "_")}'
     except (BagError, ConfigError) as exc:
         print(f'wip-plot: {exc}', file=sys.stderr)
         return 2
     from wip_control.tools.figures import plot_runs
     paths = plot_runs(runs, args.out, title_suffix='from bag')
+    for run, sub in fleets.items():  # each vehicle of a fleet also on its own figures
+        paths += plot_runs({run: runs[run]}, args.out / sub, title_suffix='from bag')
     (args.out / 'metrics.json').write_text(json.dumps(metrics, indent=2, sort_keys=True) + '\n')
     (args.out / 'metrics.md').write_text(markdown_table(metrics) + '\n')
     print(format_table(metrics))
