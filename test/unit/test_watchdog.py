@@ -85,3 +85,24 @@ def test_command_watchdog_staleness_transitions():
     assert c.check(0.9) is Freshness.BECAME_FRESH
     c.timeout = 0.05  # a run-time change applies at the next check
     assert c.check(1.0) is Freshness.BECAME_STALE
+
+
+def test_a_wait_with_the_plant_silent_turns_the_state_stale():
+    """Issue 14, a dropped link: the state arrived, its reference never will, and no state
+    (not even the lockstep republication) follows: after ``silence`` the state is stale."""
+    w = InputWatchdog(TIMEOUT, 'joint_states', 'reference_model', now=0.0, silence=2.0)
+    w.state_arrived(1.0)
+    w.answered(1.0)
+    w.state_arrived(1.1)  # state 6 ms, its reference is lost
+    assert w.check(2.0, 6 * MS, 5 * MS, 1).action is WatchAction.WAIT
+    w.state_arrived(2.1)  # a lockstep plant republishes the waiting state: alive
+    assert w.check(4.0, 6 * MS, 5 * MS, 1).action is WatchAction.WAIT  # 1.9 s of silence
+    d = w.check(4.2, 6 * MS, 5 * MS, 1)  # 2.1 s without any state
+    assert d.action is WatchAction.STALE and d.stale == 'joint_states' and d.newly_stale
+    assert w.answered(4.3) == 'joint_states'  # the reference came after all: fresh again
+
+
+def test_wait_silence_defaults_above_the_default_lockstep_timeout():
+    from wip_control.core.config import PlantConfig
+    from wip_control.core.watchdog import WAIT_SILENCE
+    assert watchdog().silence == WAIT_SILENCE > PlantConfig().lockstep_timeout

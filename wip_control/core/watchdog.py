@@ -8,7 +8,12 @@
   - stale reference: states keep arriving but nothing was answered for ``timeout`` (no
     matching reference) -> ERROR. When only the newest state waits (lockstep: the plant waits
     for this very answer) it only warns, so a slow moment on a busy machine never changes a
-    lockstep run.
+    lockstep run;
+  - silent while waiting: the newest state waits *and* no state at all (new or repeated) has
+    arrived for ``silence`` -> the state is stale (ERROR). A lockstep plant that waits
+    republishes its state every ``lockstep_timeout`` (1 s by default), so a live one is never
+    silent that long; a plant that is gone (a dropped network link: the state arrived, its
+    reference from the other host did not) is, whatever the pacing.
 
   A stale controller publishes nothing (it used to publish zero torque, which drops an inverted
   pendulum, and in lockstep stepped the plant with it): the plant's drives bridge the gap by
@@ -59,6 +64,11 @@ class WatchDecision(NamedTuple):
 
 NOTHING = WatchDecision(WatchAction.NONE)
 
+#: s wall: a waiting controller that receives no state at all for this long reports the state
+#: stale (3x the default ``plant.lockstep_timeout``, after which a waiting lockstep plant
+#: republishes its state).
+WAIT_SILENCE = 3.0
+
 
 class InputWatchdog:
     """Staleness of a controller's two inputs, on the wall clock (s).
@@ -71,6 +81,9 @@ class InputWatchdog:
         Names of the two inputs (their topics), reported as :attr:`stale`.
     now : float
         Wall time (s) at construction: the first answer is awaited from then on.
+    silence : float
+        Wall time (s) without any state while the newest one waits after which the state is
+        stale (default :data:`WAIT_SILENCE`; more than the plant's ``lockstep_timeout``).
 
     Attributes
     ----------
@@ -85,8 +98,9 @@ class InputWatchdog:
     """
 
     def __init__(self, timeout: float, state_name: str, reference_name: str,
-                 now: float) -> None:
+                 now: float, silence: float | None = None) -> None:
         self.timeout = timeout
+        self.silence = WAIT_SILENCE if silence is None else silence
         self.state_name = state_name
         self.reference_name = reference_name
         self.stale: str | None = None
@@ -136,6 +150,8 @@ class InputWatchdog:
         elif waiting and now - self.last_answer_wall > self.timeout:
             if pending_states > 1:  # the plant moved on while we had no reference
                 stale = self.reference_name
+            elif now - self.latest_wall > max(self.silence, self.timeout):
+                stale = self.state_name  # waiting, and the plant fell silent: it is gone
             else:  # lockstep: the plant waits for this answer; slow, not stale
                 return WatchDecision(WatchAction.WAIT, latest_ns,
                                      waited=now - self.last_answer_wall)
