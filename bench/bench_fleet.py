@@ -22,6 +22,7 @@ import argparse
 import json
 import os
 from pathlib import Path
+import signal
 import subprocess
 import sys
 import tempfile
@@ -158,6 +159,9 @@ def main(argv: list[str] | None = None) -> int:
                     help='plant.start_timeout: 5 N processes take long to start on 2 loaded '
                          "cores (the config's 30 s is too short for N = 8)")
     args = ap.parse_args(argv)
+    # SIGTERM (a timeout, a CI cancel) unwinds like Ctrl-C: the network namespaces, the
+    # leases and the child processes are cleaned up by their context managers.
+    signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum))
     sizes = [int(x) for x in args.vehicles.split(',')]
     print(f'fleet scaling: paper scenario, lockstep, {args.duration:g} s simulated '
           f'({int(args.duration * 1000)} steps) per vehicle, no recording; '
