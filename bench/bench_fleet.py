@@ -44,10 +44,14 @@ def _bringup(run_dir: Path, args: list[str], prefix: list[str] | None = None,
     finally:
         processes.stop(proc)
     summary = run_dir / 'summary.json'
-    if proc.returncode != 0 or not summary.exists():
-        return {'error': (out.strip().splitlines() or ['no output'])[-1][:160] + ' ...',
-                'load': load0}
-    doc = json.loads(summary.read_text())
+    last = (out.strip().splitlines() or ['no output'])[-1][:160] + ' ...'
+    doc = json.loads(summary.read_text()) if summary.exists() else {}
+    plants = [v.get('plant', {}) for v in doc.get('vehicles', {}).values()] or \
+        [doc.get('plant', {})]
+    if not all('steps_per_s' in p for p in plants):  # no run to measure
+        return {'error': last, 'load': load0}
+    if proc.returncode != 0:  # the plants ran (their rates stand); say what else failed
+        doc['note'] = last
     doc['load'] = (load0 + os.getloadavg()[0]) / 2
     return doc
 
@@ -67,10 +71,11 @@ def fleet_run(workdir: Path, n: int, composed: bool, duration: float,
     rates, cpu_step, cores = [], [], []
     for v in vehicles.values():
         rates.append(float(v['plant']['steps_per_s']))
-        cpu = sum(c for name, c in v['cpu_s'].items() if name != 'recorder')
-        cpu_step.append(cpu / max(v['steps'], 1))
+        cpu = sum(c for name, c in v['cpu_s'].items() if name not in ('recorder', 'bringup'))
+        cpu_step.append(cpu / max(int(v['plant']['step']), 1))  # the plant's steps
         cores.append(cpu / float(v['plant']['wall_s']))
-    return {'rates': rates, 'cpu_step': cpu_step, 'cores': cores, 'load': doc['load']}
+    return {'rates': rates, 'cpu_step': cpu_step, 'cores': cores, 'load': doc['load'],
+            'note': doc.get('note', '')}
 
 
 def link_runs(workdir: Path, duration: float, repeat: int) -> dict[str, list[dict]]:
@@ -101,6 +106,8 @@ def link_runs(workdir: Path, duration: float, repeat: int) -> dict[str, list[dic
                     '--remote', ','.join(REMOTE)], prefix=link.a.command([]), env=env)
             finally:
                 group.stop_all()
+        if 'error' not in doc and 'note' in doc:
+            doc = {'error': doc['note'], 'load': doc['load']}
         if 'error' not in doc:
             rate = float(doc['plant']['steps_per_s'])
             doc = {'rate': rate, 'step_ms': 1e3 / rate, 'load': doc['load']}
@@ -186,7 +193,8 @@ def main(argv: list[str] | None = None) -> int:
                 mean = sum(r['cpu_step']) / n
                 print(f'| {n} | {kind} | {min(r["rates"]):.0f}-{max(r["rates"]):.0f} | '
                       f'{sum(r["rates"]):.0f} | {1e6 * mean:.0f} | '
-                      f'{sum(r["cores"]) / n:.2f} | {r["load"]:.1f} |', flush=True)
+                      f'{sum(r["cores"]) / n:.2f} | {r["load"]:.1f} |'
+                      + (f' note: {r["note"]}' if r['note'] else ''), flush=True)
         if not args.no_link:
             print('\nper-step latency, lockstep, plant + command + collector on host a, '
                   'generator + reference + controller on host b or on host a:')
