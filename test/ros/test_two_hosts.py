@@ -34,6 +34,7 @@ import numpy as np
 import pytest
 
 from wip_control.core.config import load_config
+from wip_control.core.counters import LOCKSTEP_MISSES, MESSAGES_REJECTED, STALE_INPUTS
 from wip_control.tools import graph, netns
 from wip_control.tools.plot import bag_steps
 from wip_control.tools.processes import ProcessGroup, ros_environment
@@ -102,7 +103,7 @@ def test_lockstep_across_a_veth_link_equals_the_in_process_loop(link, processes,
     assert (run_dir / 'params.yaml').read_text() == params.read_text()
     summary = load_json(run_dir / 'summary.json')
     assert summary['ok'] and summary['plant']['finished'] == 'true'
-    assert summary['counters']['adaptive_controller']['messages_rejected'] == '0'
+    assert summary['counters']['adaptive_controller'][MESSAGES_REJECTED] == '0'
 
     assert_equals_in_process(np.load(run_dir / 'collected.npz'), cfg, 'adaptive')
     steps, _ = bag_steps(run_dir / 'bag')
@@ -148,7 +149,7 @@ def test_link_drop(link, processes, ros_domain_id, tmp_path, mode):
 
     before = wait_file(probe_a, 240, 'the run to be under way on host a', plant_running)
     steps_before = int(_status(before, 'plant')['values']['step'])
-    misses_before = int(_status(before, 'plant')['values'].get('lockstep_misses', 0))
+    misses_before = int(_status(before, 'plant')['values'].get(LOCKSTEP_MISSES, 0))
     t_down = time.monotonic()
     link.set_down()
     try:
@@ -169,7 +170,7 @@ def test_link_drop(link, processes, ros_domain_id, tmp_path, mode):
             def plant_acts(d: dict) -> bool:
                 st = _status(d, 'plant')
                 return st['t'] > t_down and \
-                    int(st['values'].get('lockstep_misses', 0)) > misses_before
+                    int(st['values'].get(LOCKSTEP_MISSES, 0)) > misses_before
         doc_a = wait_file(probe_a, 30, f'host a: the plant side acts ({mode})', plant_acts)
         plant_during = _status(doc_a, 'plant')
         t_plant = plant_during['t']
@@ -193,7 +194,7 @@ def test_link_drop(link, processes, ros_domain_id, tmp_path, mode):
     plant = summary['plant']
     assert plant['finished'] == 'true', plant
     assert int(plant['step']) > steps_before  # the run went on after the outage
-    stale_count = int(summary['counters']['adaptive_controller']['stale_inputs'])
+    stale_count = int(summary['counters']['adaptive_controller'][STALE_INPUTS])
     assert stale_count >= 1
     if mode == 'realtime':
         # The drives bridged the outage (hold, then their balance loop). Whether the vehicle
@@ -202,15 +203,15 @@ def test_link_drop(link, processes, ros_domain_id, tmp_path, mode):
         assert int(plant['drive_timeouts']) >= 1
     else:
         assert plant['fell'] == 'false' and plant['step'] == plant['steps_total']
-        assert int(plant['lockstep_misses']) > misses_before
+        assert int(plant[LOCKSTEP_MISSES]) > misses_before
     print(f'{mode}: link down at step {steps_before}; controller stale after '
           f'{t_stale - t_down:.3f} s ({stale_message!r}); plant side after '
           f'{t_plant - t_down:.3f} s ({plant_during["message"]!r}, lockstep_misses '
-          f'{plant_during["values"].get("lockstep_misses")}, drive_timeouts '
+          f'{plant_during["values"].get(LOCKSTEP_MISSES)}, drive_timeouts '
           f'{plant_during["values"].get("drive_timeouts")}); link up after '
           f'{t_up - t_down:.3f} s; controller OK {t_ok - t_up:.3f} s later; run finished: '
           f'{plant["step"]}/{plant["steps_total"]} steps, lockstep_misses '
-          f'{plant.get("lockstep_misses")}, drive_timeouts {plant.get("drive_timeouts")}, '
+          f'{plant.get(LOCKSTEP_MISSES)}, drive_timeouts {plant.get("drive_timeouts")}, '
           f'stale_inputs {stale_count}, fell {plant["fell"]}, real-time factor '
           f'{plant.get("rtf")}, command age p50 {plant.get("cmd_age_p50_ms")} ms; '
           f'load average {os.getloadavg()[0]:.1f}')
