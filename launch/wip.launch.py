@@ -3,13 +3,18 @@
     ros2 launch wip_control wip.launch.py [config:=FILE] [scenario:=NAME]
         [controller:=adaptive|baseline] [mode:=lockstep|realtime] [duration:=S]
         [set:='node.param=value;node.param=value'] [namespace:=/wip] [command:=true|false]
+        [viz:=true|false] [vehicles:=N] [set_vehicle:='K:node.param=value;K:node.param=value']
 
 The node list and the resolved params file come from ``wip_control.tools.graph`` and
 ``wip_control.core.config`` exactly as in ``wip-bringup`` (a test keeps the two in step). Instead
 of
 bringup's ``~/start`` call, the plant runs with ``autostart`` and ``wait_for_nodes`` set to
 every other node, so it takes the first step only once each reports ready on ``/diagnostics``.
-The launch ends when the plant finishes the run. Metrics and recording are bringup's; here use
+The launch ends when the plant finishes the run. ``vehicles:=N`` (N > 1) starts N stacks in
+``<namespace>1..N``, each on its own clock ``<namespace>K/clock`` (every node of vehicle K
+remaps ``/clock`` there), with ``set_vehicle`` overrides for vehicle K after ``set``, like
+bringup's ``--vehicles`` and ``--set-vehicle``; the launch ends when every plant has finished.
+Metrics and recording are bringup's; here use
 ``ros2 run wip_control recorder`` alongside if you want a bag.
 """
 
@@ -22,6 +27,7 @@ from launch.event_handlers import OnProcessExit, OnShutdown
 from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+import yaml
 
 from launch import LaunchDescription
 
@@ -38,6 +44,8 @@ ARGUMENTS = {
     'viz': ('false', 'also run the viz node (live 3D markers on <namespace>/viz/markers)'),
     'command': ('true', 'run the scripted command node (false: drive with a teleop on '
                 '<namespace>/cmd_vel; with it a teleop still overrides the profile)'),
+    'vehicles': ('1', 'number of stacks (N > 1: namespaces <namespace>1..N)'),
+    'set_vehicle': ('', 'per-vehicle overrides K:node.param=value, separated by ";"'),
 }
 
 
@@ -56,33 +64,55 @@ def launch_setup(context, *args, **kwargs):
     open_ended = bool(arg('duration')) and float(arg('duration')) == 0.0
     if arg('duration') and not open_ended:
         overrides.append(f'plant.sim.duration={float(arg("duration"))!r}')
-    cfg = load_config(config, arg('scenario') or None, overrides)
     command = arg('command').lower()
     if command not in ('true', 'false'):
         raise ValueError(f'command must be true or false, got {command!r}')
+    vehicles = int(arg('vehicles') or '1')
+    pairs = [item.strip().split(':', 1) for item in arg('set_vehicle').split(';')
+             if item.strip()]
+    per_vehicle = graph.vehicle_overrides(pairs, vehicles)
+    namespaces = graph.fleet_namespaces(vehicles, arg('namespace'))
+    cfgs = {ns: load_config(config, arg('scenario') or None, overrides + per_vehicle[k])
+            for k, ns in enumerate(namespaces, 1)}
     nodes = graph.nodes_for(arg('controller'), command == 'true')
     others = [n.name for n in nodes if n.name != 'plant']
     # The resolved params file lives as long as the launch: removed at its shutdown (every node
     # has read it by then), so no wip_launch_* directory is left behind.
     directory = Path(tempfile.mkdtemp(prefix='wip_launch_'))
-    params = graph.write_params(cfg, directory / 'params.yaml',
-                                {**graph.plant_extra(True, others, open_ended),
-                                 **graph.command_extra(command == 'true')})
+    params = directory / 'params.yaml'
+    params.write_text(yaml.safe_dump(graph.fleet_params_document(
+        cfgs, {**graph.plant_extra(True, others, open_ended),
+               **graph.command_extra(command == 'true')}), sort_keys=False))
     actions = []
-    plant = None
-    for node in nodes:
-        action = Node(package='wip_control', executable=node.executable, name=node.name,
-                      namespace=arg('namespace'), parameters=[str(params)], output='screen')
-        actions.append(action)
-        if node.name == 'plant':
-            plant = action
-    if arg('viz').lower() == 'true':
-        actions.append(Node(package='wip_control', executable='viz', name='viz',
-                            namespace=arg('namespace'),
-                            parameters=[str(params), graph.viz_parameters(cfg)],
-                            output='screen'))
-    actions.append(RegisterEventHandler(OnProcessExit(
-        target_action=plant, on_exit=[EmitEvent(event=Shutdown(reason='the plant finished'))])))
+    plants = []
+    for ns in namespaces:  # one complete stack per vehicle
+        clock = graph.clock_topic(ns, vehicles)
+        remappings = [('/clock', clock)] if clock != '/clock' else []
+        for node in nodes:
+            action = Node(package='wip_control', executable=node.executable, name=node.name,
+                          namespace=ns, parameters=[str(params)], remappings=remappings,
+                          output='screen')
+            actions.append(action)
+            if node.name == 'plant':
+                plants.append(action)
+        if arg('viz').lower() == 'true':
+            actions.append(Node(package='wip_control', executable='viz', name='viz',
+                                namespace=ns, remappings=remappings,
+                                parameters=[str(params), graph.viz_parameters(cfgs[ns])],
+                                output='screen'))
+    remaining = set(range(len(plants)))
+
+    def plant_exited(index):
+        def on_exit(event, context):
+            remaining.discard(index)
+            if not remaining:
+                return [EmitEvent(event=Shutdown(reason='every plant finished'))]
+            return []
+        return on_exit
+
+    for index, plant in enumerate(plants):
+        actions.append(RegisterEventHandler(OnProcessExit(
+            target_action=plant, on_exit=plant_exited(index))))
     actions.append(RegisterEventHandler(OnShutdown(on_shutdown=[OpaqueFunction(
         function=lambda context: shutil.rmtree(directory, ignore_errors=True))])))
     return actions
