@@ -51,7 +51,7 @@ import time
 
 import numpy as np
 
-from wip_control.core.adaptive import AdaptiveParams, SWITCHING
+from wip_control.core.adaptive import AdaptiveParams, GAIN_JUMP, SWITCHING
 from wip_control.core.baseline import BaselineParams
 from wip_control.core.closed_loop import CommandSource, RunResult
 from wip_control.core.commands import CommandLimits, CommandProfile, ShapingParams
@@ -65,7 +65,7 @@ from wip_control.core.config import (
     StackConfig,
     TrajectoryConfig,
 )
-from wip_control.core.honn import AGICT, AGICTParams
+from wip_control.core.honn import AGICT, AGICTParams, HONN_INPUTS, W0_DRAWS
 from wip_control.core.honn import initial_state as agict_initial_state
 from wip_control.core.metrics import compute_metrics
 from wip_control.core.reference_model import (
@@ -107,7 +107,7 @@ class UnsupportedConfig(ValueError):
 KNOWN_FIELDS: dict[type, frozenset[str]] = {
     StackConfig: frozenset({'plant', 'trajectory_generator', 'reference_model',
                             'adaptive_controller', 'baseline_controller', 'command',
-                            'scenario', 'source'}),
+                            'scenario', 'source', 'overlays'}),
     PlantConfig: frozenset({'vehicle', 'disturbance', 'initial', 'sim', 'drive',
                             'lockstep_timeout', 'start_timeout'}),
     VehicleParams: frozenset({'M', 'm', 'I_w', 'I_M', 'L', 'd', 'R', 'g',
@@ -117,16 +117,22 @@ KNOWN_FIELDS: dict[type, frozenset[str]] = {
     InitialState: frozenset({'yaw', 's', 'tilt', 'omega', 'v', 'tilt_rate', 'x', 'y'}),
     SimParams: frozenset({'control_period', 'substeps', 'duration', 'pacing', 'fall_tilt',
                           'continuous_step'}),
-    DriveParams: frozenset({'torque_limit', 'command_timeout', 'timeout_action',
+    # hold_periods and timeout_action: run_sampled steps the simulator with command age 0,
+    # and MotorDrive.watchdog acts only for an age > hold_periods * period_ns >= 1 ns
+    # (hold_periods >= 1, period_ns >= 1): in a sampled run the watchdog is MotorDrive.limit,
+    # which is what _run_plant does; neither field can change a sampled run.
+    DriveParams: frozenset({'torque_limit', 'hold_periods', 'timeout_action',
                             'command_max'}),
     TrajectoryConfig: frozenset({'agict', 'shaping', 'limits', 'plausibility', 'geometry',
                                  'cmd_timeout'}),
     AGICTParams: frozenset({'neurons', 'max_order', 'input_scale', 'normalize', 'k1', 'k2',
-                            'gamma_w', 'sigma', 'Q_W', 'w0_magnitude', 'seed', 'law', 'K_s',
+                            'gamma_w', 'sigma', 'Q_W', 'w0_magnitude', 'w0_draw',
+                            'honn_inputs', 'seed', 'law', 'K_s',
                             'honn_limit', 'tilt_limit', 'tilt_acc_limit',
                             'honn_error_weights', 'x_err_limit', 'accel_to_tilt',
                             'tilt_limit_bandwidth', 'flat_length', 'ref_jerk_limit',
-                            'ref_accel_limit', 'ref_gains'}),
+                            'ref_accel_limit', 'ref_gains', 'dob_bandwidth', 'dob_limit',
+                            'dob_length'}),
     ShapingParams: frozenset({'enabled', 'time_constant', 'accel_limit', 'yaw_accel_limit',
                               'stale_accel', 'yaw0'}),
     CommandLimits: frozenset({'v_max', 'omega_max', 'accel_max', 'yaw_accel_max'}),
@@ -137,7 +143,7 @@ KNOWN_FIELDS: dict[type, frozenset[str]] = {
     AdaptiveConfig: frozenset({'adaptive', 'geometry', 'safety', 'plausibility'}),
     AdaptiveParams: frozenset({'K', 'gamma_theta', 'theta0', 'gamma_z', 'switching',
                                'boundary_width', 'theta_deadzone', 'theta_leakage',
-                               'theta_max'}),
+                               'theta_max', 'z_at_gain_jump'}),
     SafetyParams: frozenset({'torque_limit', 'tilt_limit', 'state_timeout'}),
     BaselineConfig: frozenset({'baseline', 'geometry', 'safety', 'plausibility'}),
     BaselineParams: frozenset({'k11', 'k12', 'k31', 'k32', 'model_error', 'model',
@@ -183,6 +189,11 @@ def check_supported(cfg: StackConfig, controller: str) -> None:
     a = cfg.adaptive_controller.adaptive
     if a.switching not in SWITCHING:  # pragma: no cover - validated by the dataclass
         raise UnsupportedConfig(f'adaptive.switching {a.switching!r}')
+    if a.z_at_gain_jump not in GAIN_JUMP:  # pragma: no cover - validated by the dataclass
+        raise UnsupportedConfig(f'adaptive.z_at_gain_jump {a.z_at_gain_jump!r}')
+    g = cfg.trajectory_generator.agict
+    if g.honn_inputs not in HONN_INPUTS or g.w0_draw not in W0_DRAWS:  # pragma: no cover
+        raise UnsupportedConfig(f'agict.honn_inputs/w0_draw {g.honn_inputs!r}/{g.w0_draw!r}')
     lqr = cfg.reference_model.lqr
     if lqr.horizon_mode not in HORIZON_MODES or lqr.after_tf not in AFTER_TF:
         raise UnsupportedConfig(f'lqr.horizon_mode/after_tf {lqr.horizon_mode!r}/'
@@ -204,18 +215,20 @@ TRAJ = ('R', 'd', 'shaping_enabled', 'time_constant', 'accel_limit', 'yaw_accel_
 AGICT_P = ('stabilized', 'jerk_limited', 'neurons', 'factor', 'k1', 'k2', 'gamma_w', 'sigma',
            'pw2_0', 'pw2_1', 'honn_limit', 'tilt_limit', 'tilt_acc_limit', 'x_err_limit',
            'accel_to_tilt', 'tilt_limit_bandwidth', 'flat_length', 'ref_jerk_limit',
-           'ref_accel_limit', 'ref_gain_0', 'ref_gain_1', 'max_order')
+           'ref_accel_limit', 'ref_gain_0', 'ref_gain_1', 'max_order', 'honn_errors',
+           'observer', 'dob_g', 'dob_beta', 'dob_bandwidth', 'dob_limit')
 (A_STAB, A_JERK, A_L, A_FACTOR, A_K1, A_K2, A_GAMMA_W, A_SIGMA, A_PW0, A_PW1, A_HONN_LIMIT,
  A_TILT_LIMIT, A_TILT_ACC_LIMIT, A_X_ERR_LIMIT, A_KAT, A_BW, A_BETA, A_JMAX, A_REF_ACCEL,
- A_RG0, A_RG1, A_MAX_ORDER) = range(len(AGICT_P))
+ A_RG0, A_RG1, A_MAX_ORDER, A_HONN_ERRORS, A_OBS, A_DOB_G, A_DOB_BETA, A_DOB_BW,
+ A_DOB_LIMIT) = range(len(AGICT_P))
 # agict vectors (6 each): input_scale, K_s, honn_error_weights -> one (3, 6) array.
 LQR_P = ('mode', 'after_tf', 't0', 'tf', 'horizon', 'h', 'n', 'm00', 'm01', 'm10', 'm11')
 (L_MODE, L_AFTER, L_T0, L_TF, L_HORIZON, L_H, L_N, L_M00, L_M01, L_M10, L_M11) = range(
     len(LQR_P))
 ADAPTIVE = ('K0', 'K1', 'gt0', 'gt1', 'gt2', 'gt3', 'th0_0', 'th0_1', 'th0_2', 'th0_3', 'gz0',
-            'gz1', 'switching', 'eps', 'deadzone', 'leakage', 'theta_max')
+            'gz1', 'switching', 'eps', 'deadzone', 'leakage', 'theta_max', 'z_continuous')
 (C_K0, C_K1, C_GT0, C_GT1, C_GT2, C_GT3, C_TH0, C_TH1, C_TH2, C_TH3, C_GZ0, C_GZ1, C_SW,
- C_EPS, C_DEADZONE, C_LEAK, C_THMAX) = range(len(ADAPTIVE))
+ C_EPS, C_DEADZONE, C_LEAK, C_THMAX, C_ZCONT) = range(len(ADAPTIVE))
 BASELINE = ('k11', 'k12', 'k31', 'k32', 'compensate', 'd11_0', 'd22', 'ML', 'ML2', 'd33',
             'MgL')
 (B_K11, B_K12, B_K31, B_K32, B_COMP, B_D11_0, B_D22, B_ML, B_ML2, B_D33, B_MGL) = range(
@@ -272,7 +285,10 @@ def _pack_agict(p: AGICTParams, agict: AGICT) -> tuple[np.ndarray, np.ndarray]:
         float(p.neurons), agict.basis.factor, p.k1, p.k2, p.gamma_w, p.sigma, agict._pw2[0],
         agict._pw2[1], p.honn_limit, p.tilt_limit, p.tilt_acc_limit, p.x_err_limit,
         p.accel_to_tilt, p.tilt_limit_bandwidth, p.flat_length, p.ref_jerk_limit,
-        p.ref_accel_limit, p.ref_gains[0], p.ref_gains[1], float(agict.basis.max_order)])
+        p.ref_accel_limit, p.ref_gains[0], p.ref_gains[1], float(agict.basis.max_order),
+        1.0 if p.honn_inputs == 'errors' else 0.0, 1.0 if p.observer else 0.0,
+        1.0 / p.accel_to_tilt if p.observer else 0.0, p.observer_length, p.dob_bandwidth,
+        p.dob_limit])
     vectors = np.array([agict.basis.input_scale, agict._Ks, agict._c], dtype=float)
     return scalars, vectors
 
@@ -286,7 +302,8 @@ def _pack_traj(c: TrajectoryConfig) -> np.ndarray:
 
 def _pack_adaptive(a: AdaptiveParams) -> np.ndarray:
     return np.array([*a.K, *a.gamma_theta, *a.theta0, *a.gamma_z, _SWITCH[a.switching],
-                     a.boundary_width, a.theta_deadzone, a.theta_leakage, a.theta_max])
+                     a.boundary_width, a.theta_deadzone, a.theta_leakage, a.theta_max,
+                     1.0 if a.z_at_gain_jump == 'continuous' else 0.0])
 
 
 def _pack_baseline(b: BaselineParams) -> tuple[np.ndarray, np.ndarray]:
@@ -496,12 +513,20 @@ def _agict_law(g, x_d, v_d, a_d, s, v, tilt, tilt_rate, ap, av, E, powers, S, zi
     ``(tilt_d, tilt_rate_d, acc, x_r, v_r, w_norm)``."""
     tilt_d, tilt_rate_d, x_r, v_r = g[0], g[1], g[2], g[3]
     n = int(ap[A_L])
-    zin[0] = x_d
-    zin[1] = v_d
-    zin[2] = s
-    zin[3] = v
-    zin[4] = tilt_d
-    zin[5] = tilt_rate_d
+    if ap[A_HONN_ERRORS] != 0.0:  # AGICT.honn_input, 'errors'
+        zin[0] = s - x_d
+        zin[1] = v - v_d
+        zin[2] = tilt_d
+        zin[3] = tilt_rate_d
+        zin[4] = tilt
+        zin[5] = tilt_rate
+    else:  # 'eq73'
+        zin[0] = x_d
+        zin[1] = v_d
+        zin[2] = s
+        zin[3] = v
+        zin[4] = tilt_d
+        zin[5] = tilt_rate_d
     _basis(zin, ap, av, E, powers, S)
     honn = _dot(g, S, n, 4)
     w2 = _dot(g, g[4:], n, 4)
@@ -537,9 +562,26 @@ def _agict_law(g, x_d, v_d, a_d, s, v, tilt, tilt_rate, ap, av, E, powers, S, zi
         mag = _min(_min(ap[A_RG0] * abs(e), math.sqrt(j_max * abs(e))), ap[A_REF_ACCEL])
         a_t = mag if e > 0.0 else -mag
         j_r = _clamp(ap[A_RG1] * (a_t - a_r), -j_max, j_max)
-    # stabilized_state
-    alpha_r = ap[A_KAT] * a_r
-    alpha_r_dot = ap[A_KAT] * j_r
+    # the forward-disturbance observer (disturbance_observer.observer_rhs)
+    obs = ap[A_OBS] != 0.0
+    q_hat_dot, delta_hat_dot = 0.0, 0.0
+    io = 0
+    if obs:
+        io = 4 + n + (1 if ap[A_JERK] != 0.0 else 0)
+        q_hat, delta_hat = g[io], g[io + 1]
+        bw_o, lim_o = ap[A_DOB_BW], ap[A_DOB_LIMIT]
+        innovation = v + ap[A_DOB_BETA] * tilt_rate - q_hat
+        d_o = _clamp(delta_hat, -lim_o, lim_o)
+        q_hat_dot = ap[A_DOB_G] * tilt + delta_hat + 2.0 * bw_o * innovation
+        delta_hat_dot = bw_o * bw_o * innovation
+        clipped = abs(delta_hat) > lim_o
+        a_t = a_r - d_o
+        j_t = j_r - (0.0 if clipped else delta_hat_dot)
+    else:
+        a_t, j_t = a_r, j_r
+    # stabilized_state (on a_t, j_t)
+    alpha_r = ap[A_KAT] * a_t
+    alpha_r_dot = ap[A_KAT] * j_t
     beta = ap[A_BETA]
     xl = ap[A_X_ERR_LIMIT]
     x0 = _clamp(s - x_r + beta * alpha_r, -xl, xl)
@@ -568,6 +610,9 @@ def _agict_law(g, x_d, v_d, a_d, s, v, tilt, tilt_rate, ap, av, E, powers, S, zi
     g_dot[3] = a_r
     if ap[A_JERK] != 0.0:
         g_dot[4 + n] = j_r
+    if obs:
+        g_dot[io] = q_hat_dot
+        g_dot[io + 1] = delta_hat_dot
     return tilt_d, tilt_rate_d, acc, x_r, v_r, w_norm, honn, linear
 
 
@@ -626,6 +671,26 @@ def _switch(z, mode, eps):  # type: ignore[no-untyped-def]
         return math.tanh(z / eps)
     r = z / eps
     return 1.0 if r > 1.0 else (-1.0 if r < -1.0 else r)
+
+
+@_jit
+def _lambda_of(gv, lp, cp, out):  # type: ignore[no-untyped-def]
+    """:func:`wip_control.core.adaptive.lambda_of` into ``out`` (8): ``Lambda`` and
+    ``Lambda_dot``, row-major (the expressions of :func:`_adaptive_law`)."""
+    m00, m01, m10, m11 = lp[L_M00], lp[L_M01], lp[L_M10], lp[L_M11]
+    det = m00 * m11 - m01 * m10
+    i00, i01, i10, i11 = m11 / det, -m01 / det, -m10 / det, m00 / det
+    c00, c01, c10, c11 = gv[4], gv[5], gv[6], gv[7]
+    d00, d01, d10, d11 = gv[8], gv[9], gv[10], gv[11]
+    g0, g1 = cp[C_GZ0], cp[C_GZ1]
+    out[0] = i00 * c00 + i01 * c10 - g0
+    out[1] = i00 * c01 + i01 * c11
+    out[2] = i10 * c00 + i11 * c10
+    out[3] = i10 * c01 + i11 * c11 - g1
+    out[4] = i00 * d00 + i01 * d10
+    out[5] = i00 * d01 + i01 * d11
+    out[6] = i10 * d00 + i11 * d10
+    out[7] = i10 * d01 + i11 * d11
 
 
 @_jit
@@ -757,7 +822,8 @@ def _run_plant(times, cmds, vp, dp, simp, x0, tp, ap, av, E, W0, lp, tables, cp,
     lim_prev_t, lim_prev_v, lim_prev_w = 0.0, 0.0, 0.0
     sh = np.zeros(4)
     sh_dot = np.zeros(4)
-    gsize = 4 + n + (1 if ap[A_JERK] != 0.0 else 0)
+    n_jerk = 1 if ap[A_JERK] != 0.0 else 0
+    gsize = 4 + n + n_jerk + (2 if ap[A_OBS] != 0.0 else 0)
     g = np.zeros(gsize)
     g_dot = np.zeros(gsize)
     powers = np.ones((int(ap[A_MAX_ORDER]) + 1, 6))
@@ -768,6 +834,10 @@ def _run_plant(times, cmds, vp, dp, simp, x0, tp, ap, av, E, W0, lp, tables, cp,
     adaptive = kp[K_ADAPTIVE] != 0.0
     c = np.zeros(6)
     c_dot = np.zeros(6)
+    z_continuous = cp[C_ZCONT] != 0.0
+    lam = np.zeros(8)
+    lam_prev = np.zeros(8)
+    have_lam_prev = False
     for i in range(4):
         c[i] = cp[C_TH0 + i]
     R_c, d_c = kp[K_R], kp[K_D]
@@ -805,8 +875,11 @@ def _run_plant(times, cmds, vp, dp, simp, x0, tp, ap, av, E, W0, lp, tables, cp,
             g[3] = v_b
             for i in range(n):
                 g[4 + i] = W0[i]
-            if gsize > 4 + n:
+            if n_jerk:
                 g[4 + n] = 0.0
+            if ap[A_OBS] != 0.0:  # initial_observer_state(body.v, 0.0, beta)
+                g[4 + n + n_jerk] = v_b + ap[A_DOB_BETA] * 0.0
+                g[4 + n + n_jerk + 1] = 0.0
         else:
             dt = t - times[k - 1]
             for i in range(4):
@@ -843,14 +916,30 @@ def _run_plant(times, cmds, vp, dp, simp, x0, tp, ap, av, E, W0, lp, tables, cp,
             eta1 = (f1 + lp[L_M10] * ydd0 + lp[L_M11] * ydd1 + gv[6] * yd0 + gv[7] * yd1
                     + gv[2] * y0 + gv[3] * y1)
             # AdaptiveController.step
+            dt_c = 0.0
             if k > 0:
-                dt = t - times[k - 1]
+                dt_c = t - times[k - 1]
                 for i in range(6):
-                    c[i] = c[i] + dt * c_dot[i]
+                    c[i] = c[i] + dt_c * c_dot[i]
                 th_max = cp[C_THMAX]
                 if math.isfinite(th_max):
                     for i in range(4):
                         c[i] = _min(c[i], th_max)
+            if z_continuous:  # the gain-jump shift of eta_l (adaptive.shift_eta_l)
+                _lambda_of(gv, lp, cp, lam)
+                if have_lam_prev:
+                    j0 = lam[0] - lam_prev[0] - dt_c * lam_prev[4]
+                    j1 = lam[1] - lam_prev[1] - dt_c * lam_prev[5]
+                    j2 = lam[2] - lam_prev[2] - dt_c * lam_prev[6]
+                    j3 = lam[3] - lam_prev[3] - dt_c * lam_prev[7]
+                    if j0 != 0.0 or j1 != 0.0 or j2 != 0.0 or j3 != 0.0:  # any(jump)
+                        e0 = yaw_c - y0
+                        e1 = tilt_m - y1
+                        c[4] = c[4] - (j0 * e0 + j1 * e1)
+                        c[5] = c[5] - (j2 * e0 + j3 * e1)
+                for i in range(8):
+                    lam_prev[i] = lam[i]
+                have_lam_prev = True
             th = (c[0], c[1], c[2], c[3])
             tau1, tau2, z0, z1 = _adaptive_law(c, yaw_c, tilt_m, omega_c, tilt_rate_m, y0, y1,
                                                yd0, yd1, ydd0, ydd1, gv, eta0, eta1, lp, cp,
