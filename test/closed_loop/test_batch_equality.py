@@ -1,6 +1,7 @@
 """The batch engine equals the scalar sampled loop: every recorded signal of every plant, for
-both configurations and both controllers; a fallen run stops while the others go on; a
-configuration the engine does not implement is refused.
+both configurations and both controllers, and each option of the scalar cores (HONN inputs,
+initial-weight draw, disturbance observer, z at a gain jump); a fallen run stops while the
+others go on; a configuration the engine does not implement is refused.
 
 Plants are drawn as ``wip-sweep`` draws them (masses and inertias at +-50 %, random disturbance
 phases), 3 s each. Tolerance 1e-9 absolute on every signal (the brief's bound): the two engines
@@ -88,6 +89,74 @@ def test_a_configuration_field_the_engine_does_not_know_is_refused(monkeypatch):
     assert 'theta_leakage' in batch.supported(cfg, 'adaptive')
     with pytest.raises(batch.UnsupportedConfig, match='controller must be'):
         batch.check_supported(cfg, 'pid')
+
+
+def _agict(cfg, **kw):
+    tg = cfg.trajectory_generator
+    return replace(cfg, trajectory_generator=replace(tg, agict=replace(tg.agict, **kw)))
+
+
+def _adaptive(cfg, **kw):
+    ac = cfg.adaptive_controller
+    return replace(cfg, adaptive_controller=replace(ac, adaptive=replace(ac.adaptive, **kw)))
+
+
+# The options of the scalar cores, each on the first plant of its configuration, with the run
+# it changes (the variant must move some signal by > 1e-6 from it: the option is exercised,
+# so a kernel that ignored it would fail the 1e-9 bound). paper.yaml runs 3.3 s: its LQR
+# window restarts at tf = 3 s, where Lambda jumps ('continuous' shifts eta_l, 'jump' not).
+# default.yaml (stabilized, jerk-limited law) carries the disturbance observer after a_r; a
+# dob_limit of 1e-3 m/s^2 clips the estimate (the other branch of the observer's jerk term).
+PAPER_Z = 3.3
+VARIANTS = {
+    'z jump': ('paper.yaml', 'adaptive', PAPER_Z, None,
+               lambda c: _adaptive(c, z_at_gain_jump='jump')),
+    'honn errors, w0 uniform (paper law)': (
+        'paper.yaml', 'adaptive', 1.0, None,
+        lambda c: _agict(c, honn_inputs='errors', w0_draw='uniform')),
+    'honn errors, w0 uniform (stabilized law)': (
+        'default.yaml', 'adaptive', 1.0, None,
+        lambda c: _agict(c, honn_inputs='errors', w0_draw='uniform')),
+    'observer': ('default.yaml', 'adaptive', 1.0, None, lambda c: _agict(c, dob_bandwidth=3.0)),
+    'observer clipped': ('default.yaml', 'baseline', 3.0,
+                         lambda c: _agict(c, dob_bandwidth=3.0),
+                         lambda c: _agict(c, dob_bandwidth=3.0, dob_limit=1e-3)),
+}
+
+
+def test_z_continuous_at_the_window_restart_equals_the_scalar_run():
+    cfg = _specs('paper.yaml', 'adaptive')[0].cfg
+    assert cfg.adaptive_controller.adaptive.z_at_gain_jump == 'continuous'
+    scalar = run_sampled(cfg, 'adaptive', duration=PAPER_Z)
+    batched, = batch.run_batch([cfg], 'adaptive', duration=PAPER_Z)
+    _assert_equal(scalar, batched, 'paper.yaml z continuous')
+
+
+@pytest.mark.parametrize('variant', list(VARIANTS))
+def test_each_core_option_equals_the_scalar_run(variant):
+    config, controller, duration, base_of, change = VARIANTS[variant]
+    base = _specs(config, controller)[0].cfg
+    if base_of is not None:
+        base = base_of(base)
+    cfg = change(base)
+    assert batch.supported(cfg, controller) is None
+    scalar = run_sampled(cfg, controller, duration=duration)
+    batched, reference = batch.run_batch([cfg, base], controller, duration=duration)
+    _assert_equal(scalar, batched, variant)
+    # NaN - NaN (z and Theta of the baseline) counts as no change.
+    moved = max(float(np.max(np.abs(np.nan_to_num(batched.signals[n] - reference.signals[n]))))
+                for n in SIGNALS)
+    assert moved > 1e-6, f'{variant}: the option did not change the run'
+
+
+@pytest.mark.parametrize('controller', ['adaptive', 'baseline'])
+@pytest.mark.parametrize('config', ['paper.yaml', 'default.yaml'])
+def test_the_packaged_configurations_are_supported_in_both_pacings(config, controller):
+    # hold_periods, timeout_action (inert in a sampled run) and overlays (metadata) included.
+    for overrides in ([], ['plant.sim.pacing=realtime']):
+        cfg = load_config(packaged_config(config), overrides=overrides)
+        assert batch.supported(cfg, controller) is None, (config, overrides)
+    assert cfg.overlays == ('realtime_pacing',)
 
 
 @pytest.mark.parametrize('interpolation', ['step', 'linear'])

@@ -7,7 +7,9 @@ its HONN under the paper's AGICT law or the stabilised law, the LQR reference mo
 adaptive or the baseline controller, the torque supervisor, fall detection), for N plants that
 may each have their own configuration (parameters, disturbance phases, seeds). Every recorded
 signal equals the scalar run's to rounding (``test/closed_loop/test_batch_equality.py`` asserts
-<= 1e-9 for both configurations and both controllers).
+<= 1e-9 for both configurations and both controllers, and for each option of the scalar
+cores: ``agict.honn_inputs``, ``w0_draw``, the disturbance observer ``dob_*``,
+``adaptive.z_at_gain_jump``).
 
 How it is built
 ---------------
