@@ -366,7 +366,10 @@ class Outsider(Node):
         res = self.serve(executor, req)
         for key, rows in self.rows.items():
             width = {'odom': 3, 'js': 4, 'tau': 4}.get(key, len(self.cs_labels))
-            arr = np.array([r for r in rows if len(r) == width], dtype=float).reshape(-1, width)
+            kept = [r for r in rows if len(r) == width]
+            # No controller_state yet (its labels give the width): an empty table, judged by
+            # the harness like any other, not a crash of the observer.
+            arr = np.array(kept, dtype=float).reshape(-1, width) if width else np.zeros((0, 0))
             np.save(self.ctl / f'rec_{n}_{key}.npy', arr)
             rows.clear()
         write_json(self.ctl / f'res_{n}.json', res)

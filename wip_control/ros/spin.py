@@ -22,6 +22,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
 from wip_control.core.config import ConfigError, load_yaml
+from wip_control.core.stopsignals import set_signal_handler
 from wip_control.ros.errors import StartupError
 from wip_control.ros.node import StackNode
 from wip_control.ros.params import params_files
@@ -176,7 +177,7 @@ def install_stop_handlers() -> None:
     the process is ending (a late forwarded signal would otherwise raise during its exit).
     """
     for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, _on_stop_signal)
+        set_signal_handler(sig, _on_stop_signal)
 
 
 def stop_requested() -> bool:

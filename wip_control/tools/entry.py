@@ -33,6 +33,7 @@ import signal
 import sys
 from typing import Any
 
+from wip_control.core.stopsignals import set_signal_handler
 from wip_control.tools.executables import ROS_EXECUTABLES
 
 #: Status of a process stopped by SIGINT/SIGTERM before or after its node ran: a clean stop.
@@ -59,7 +60,7 @@ def ignore_stop_signals() -> None:
     but leaves ignored signals ignored.
     """
     for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, signal.SIG_IGN)
+        set_signal_handler(sig, signal.SIG_IGN)
 
 
 def run(target: str, argv: Sequence[str] | None = None) -> int:
@@ -68,7 +69,7 @@ def run(target: str, argv: Sequence[str] | None = None) -> int:
     ``argv`` replaces ``sys.argv`` (the node's ROS arguments) when given.
     """
     for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, _interrupt)
+        set_signal_handler(sig, _interrupt)
     if argv is not None:
         sys.argv = list(argv)
     result: Any = STOPPED
