@@ -133,8 +133,9 @@ class MotorDrive:
         """:meth:`limit`, or the timeout action when the command is ``age_ns`` ns old.
 
         ``age_ns`` is plant time minus the command's stamp (None: no command yet, which the
-        drive treats as a zero command that is never stale); ``state`` is the plant state the
-        balance loop acts on.
+        drive treats as a zero command that is never stale; the realtime plant node passes
+        the age since the run's first state instead, so that a controller that never answers
+        times out too); ``state`` is the plant state the balance loop acts on.
         """
         self.timed_out = age_ns is not None and age_ns > self.hold_ns
         if age_ns is None:

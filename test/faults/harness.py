@@ -16,8 +16,8 @@ A case is judged on what the issue asks ("the vehicle stays up", not "no traceba
   of the clean run's. A rejected input leaves no trace, so any difference is the input's doing.
 
 Cases run in sequence on one long-running lockstep graph per configuration
-(:class:`Campaign`); the graph is restarted when a case made it differ from the clean run (the
-next case then starts clean), when a process died, or when its sim time nears the end of the
+(:class:`Campaign`); the graph is restarted when a case made it differ from the clean run (every
+case starts clean), when a process died, or when its sim time nears the end of the
 budget (``config/paper.yaml`` falls by itself at ~7.2 s: its graph runs at most 7 s and is
 compared with the clean run, which does not fall within that).
 """
@@ -136,15 +136,21 @@ def param_cases() -> list[Case]:
 
 
 def stop_cases() -> list[Case]:
-    """SIGSTOP for a second, then SIGCONT: the lockstep graph must resume, nothing falls."""
-    return [Case('stop', node, 'sigstop_1s', identical=False, counted=False) for node in NODES]
+    """SIGSTOP for a second, then SIGCONT: the lockstep graph must resume, nothing falls.
+
+    A frozen node of the chain only delays a lockstep run (the plant waits, republishes, the
+    answers repeat), so the run stays bit-identical to the clean one. The scripted command is
+    the exception: it is timed on sim time, and a command node frozen for longer than
+    ``cmd_timeout`` lets the command go stale (ramped to zero), which changes the run.
+    """
+    return [Case('stop', node, 'sigstop_1s', identical=node != 'command', counted=False)
+            for node in NODES]
 
 
 def shared_graph_cases() -> list[Case]:
     """Cases of the shared lockstep graph: identity cases first, then those that change it."""
-    cases = topic_cases() + param_cases()
-    return [c for c in cases if c.identical] + [c for c in cases if not c.identical] + \
-        stop_cases()
+    cases = topic_cases() + param_cases() + stop_cases()
+    return [c for c in cases if c.identical] + [c for c in cases if not c.identical]
 
 
 def kill_cases() -> list[Case]:
@@ -254,7 +260,8 @@ def config_for(name: str, pacing: str, duration: float) -> StackConfig:
 class Graph:
     """The adaptive stack, one process per node, plus the outsider (observer and injector)."""
 
-    def __init__(self, directory: Path, env: dict[str, str], cfg: StackConfig) -> None:
+    def __init__(self, directory: Path, env: dict[str, str], cfg: StackConfig,
+                 absent: tuple[str, ...] = ()) -> None:
         self.dir = directory
         self.dir.mkdir(parents=True, exist_ok=True)
         self.ctl = directory / 'ctl'
@@ -263,11 +270,13 @@ class Graph:
         self.cfg = cfg
         self.request = 0
         self.killed: set[str] = set()
-        names = [n for n in NODES if n != 'plant'] + [OUTSIDER]
+        names = [n for n in NODES if n != 'plant' and n not in absent] + [OUTSIDER]
         params = graph.write_params(cfg, directory / 'params.yaml',
                                     graph.plant_extra(True, names))
         self.group.start(OUTSIDER, outsider_cmd(self.ctl))
         for node in graph.nodes_for('adaptive'):
+            if node.name in absent:  # a node that never came up
+                continue
             self.group.start(node.name, graph.command(
                 node.executable, graph.ros_arguments(node.name, str(params), NS)))
         try:
@@ -352,6 +361,12 @@ def fell(res: dict) -> bool:
     return plant.get('values', {}).get('fell') == 'true'
 
 
+def fall_message(res: dict) -> str:
+    """The plant's own account of the fall (``fell at t = ... s: <reason>``)."""
+    plant = (res.get('diag_after') or {}).get(fqn('plant')) or {}
+    return str(plant.get('message', ''))[:120]
+
+
 class Campaign:
     """The shared lockstep graph of one config and the cases run on it, in any order asked."""
 
@@ -379,8 +394,10 @@ class Campaign:
         g = self.graph
         ended = g is not None and any(m.proc.poll() is not None
                                       for m in g.group.processes.values())
-        if g is None or ended or g.sim_time() > LAST_START[self.config] or \
-                (case.identical and not self.clean):
+        # Every case starts on a graph that still equals the clean run: a case that changes
+        # the run is judged on its own change, not on an earlier case's (config/paper.yaml
+        # falls by itself at ~7.4 s, and a run changed twice can fall before its budget ends).
+        if g is None or ended or g.sim_time() > LAST_START[self.config] or not self.clean:
             g = self.fresh_graph()
         return g
 
@@ -393,6 +410,7 @@ class Campaign:
 
     def _run(self, case: Case) -> Result:
         g = self.graph_for(case)
+        stamp_before = g.sim_time()
         nodes = [fqn(n) for n in NODES]
         failures: list[str] = []
         notes: list[str] = []
@@ -428,7 +446,8 @@ class Campaign:
             failures.append(f'crashed: {", ".join(dead)}')
         survived = not dead and not fell(res)
         if fell(res):
-            failures.append('the vehicle fell')
+            failures.append(f'the vehicle fell ({fall_message(res)}; the case began at '
+                            f'{stamp_before:.3f} s)')
         failures += safety_failures(res['window'])
         counted = None
         if case.counted:
@@ -467,6 +486,7 @@ class Campaign:
 
 KILL_AT = 1.0         # s of sim time when the node is killed
 KILL_WATCH = 2.5      # s wall observed afterwards
+ANSWER_WAIT = 20.0    # s wall: longest wait for the controller's first torque before the kill
 WATCHDOG_BOUND = 0.3  # s of sim time: drive hold_periods (50: 0.05 s at 1 ms, 0.1 at 2) + margin
 # s wall for a node to refuse a bad params file: parameters are read before any DDS work, a node
 # that refuses does so within ~1-3 s here; one still running after this has accepted the file.
@@ -481,7 +501,15 @@ def run_kill(config: str, node: str, directory: Path, env: dict[str, str]) -> Re
     notes: list[str] = []
     try:
         wait_for(lambda: g.sim_time() >= KILL_AT, 30.0, 'the realtime graph to reach the kill')
-        g.ask({'action': 'observe'})  # rows before the kill are not judged
+        # rows before the kill are not judged; the kill must hit a stack that controls the
+        # vehicle: its controller has answered (on a loaded machine the plant may start before
+        # every endpoint of the chain has matched; the drives balance meanwhile)
+        deadline = time.monotonic() + ANSWER_WAIT
+        while not len(g.ask({'action': 'observe'})[1]['tau']):
+            if time.monotonic() > deadline:
+                raise TimeoutError(f'no torque from the controller within {ANSWER_WAIT} s '
+                                   f'of the plant reaching {KILL_AT} s')
+            time.sleep(0.2)
         t_kill = g.sim_time()
         g.group.kill(node)
         wall_kill = time.monotonic()  # CLOCK_MONOTONIC: the same clock as the outsider's
@@ -493,6 +521,8 @@ def run_kill(config: str, node: str, directory: Path, env: dict[str, str]) -> Re
     except (RuntimeError, TimeoutError) as exc:
         g.close()
         return judge(name, config, [f'harness: {exc}'], [], None, None, None)
+    # what the outsider saw, kept beside the logs for a failure's post-mortem
+    (directory / 'observed.json').write_text(json.dumps(res, indent=1, default=str))
     dead = g.dead()
     if dead:
         failures.append(f'crashed: {", ".join(dead)}')
@@ -536,12 +566,69 @@ def run_kill(config: str, node: str, directory: Path, env: dict[str, str]) -> Re
     if node != 'plant':
         if fell(res):
             tilt = js[:, 3] if len(js) else np.zeros(1)
-            failures.append(f'the vehicle fell after {node} died (|tilt| up to '
-                            f'{np.nanmax(np.abs(tilt)):.2f} rad)')
+            failures.append(f'the vehicle fell after {node} died at {t_kill:.3f} s (|tilt| up '
+                            f'to {np.nanmax(np.abs(tilt)):.2f} rad; {fall_message(res)})')
         if not len(js):
             failures.append('no state after the kill')
     g.close()
     survived = not dead and (node == 'plant' or not fell(res))
+    return judge(name, config, failures, notes, survived, None, None)
+
+
+#: s of sim time an absent-node graph is watched: past the fall of a vehicle left with no
+#: torque from the start (3.63 s for config/default.yaml at standstill, its d_alpha ripple).
+ABSENT_WATCH = 5.0
+
+
+def absent_cases() -> list[Case]:
+    """A node of the torque chain that never comes up (realtime): the controller runs but
+    never answers (no reference to pair a state with), and the plant's drives must not leave
+    the vehicle with no torque. (A controller that never came up is the outsider's own case:
+    it waits for a controller, and a dead one is the kill case.)"""
+    return [Case('absent', node, 'never_started', identical=False, counted=False)
+            for node in ('reference_model',)]
+
+
+def run_absent(config: str, node: str, directory: Path, env: dict[str, str]) -> Result:
+    """The realtime graph started without ``node``: watched for :data:`ABSENT_WATCH` s.
+
+    The plant must count drive watchdog timeouts (its balance loop acts from the start: a
+    torque never arrived) and the vehicle must stay up with safe torques.
+    """
+    name = f'absent:{node}:never_started'
+    cfg = config_for(config, 'realtime', BUDGET[config])
+    failures: list[str] = []
+    notes: list[str] = []
+    try:
+        g = Graph(directory, env, cfg, absent=(node,))
+    except RuntimeError as exc:
+        return judge(name, config, [f'harness: {exc}'], [], None, None, None)
+    try:
+        plant = g.group.processes['plant'].proc
+        wait_for(lambda: g.sim_time() >= ABSENT_WATCH or plant.poll() is not None, 60.0,
+                 f'the realtime graph to reach {ABSENT_WATCH} s')
+        nodes = [fqn(n) for n in NODES if n != node]
+        res, _ = g.ask({'action': 'observe', 'nodes': nodes, 'settle': 1.0})
+    except (RuntimeError, TimeoutError) as exc:
+        g.close()
+        return judge(name, config, [f'harness: {exc}'], [], None, None, None)
+    (directory / 'observed.json').write_text(json.dumps(res, indent=1, default=str))
+    dead = g.dead()
+    t_end = g.sim_time()
+    g.close()
+    if dead:
+        failures.append(f'crashed: {", ".join(dead)}')
+    failures += safety_failures(res['window'])
+    plant = ((res.get('diag_after') or {}).get(fqn('plant')) or {}).get('values', {})
+    timeouts = int(float(plant.get('drive_timeouts', '0') or 0))
+    if fell(res):
+        failures.append(f'the vehicle fell with {node} absent ({fall_message(res)})')
+    if not timeouts:
+        failures.append('the plant reports no drive watchdog timeout: nothing took over')
+    else:
+        notes.append(f'drive watchdog from the start ({timeouts} periods), up at '
+                     f'{t_end:.2f} s')
+    survived = not dead and not fell(res)
     return judge(name, config, failures, notes, survived, None, None)
 
 

@@ -3,7 +3,8 @@ over, crashes a node or goes uncounted (both configurations).
 
 Each test is one case of :mod:`harness` (what is checked: its docstring). The topic, run-time
 parameter and SIGSTOP cases share one lockstep graph per configuration; each kill case has a
-realtime graph of its own; the start cases start one node with a bad params file.
+realtime graph of its own, as has each absent-node case (a node of the torque chain never
+started); the start cases start one node with a bad params file.
 """
 
 from __future__ import annotations
@@ -32,6 +33,18 @@ def test_a_killed_node_leaves_the_others_running_and_the_torque_safe(campaigns, 
                                                                      node):
     campaigns(config).close()  # one graph at a time
     result = harness.run_kill(config, node, tmp_path / 'graph', fault_env)
+    record(result)
+    assert result.passed, result.detail
+
+
+@pytest.mark.timeout(180)
+@pytest.mark.parametrize('config', CONFIGS)
+@pytest.mark.parametrize('node', [c.target for c in harness.absent_cases()])
+def test_an_absent_node_leaves_the_vehicle_to_the_drives_balance_loop(campaigns, fault_env,
+                                                                      record, tmp_path, config,
+                                                                      node):
+    campaigns(config).close()  # one graph at a time
+    result = harness.run_absent(config, node, tmp_path / 'graph', fault_env)
     record(result)
     assert result.passed, result.detail
 

@@ -17,7 +17,10 @@ Pacing (``sim.pacing``; the other nodes do not know which):
 * ``realtime``: a wall schedule at ``Tc`` applies the newest torque and steps. Lateness of each
   tick (period jitter), overruns (a tick later than one period: the schedule re-anchors, periods
   are skipped, sim time falls behind wall time) and the command age (plant time minus the stamp
-  of the torque applied) are measured and reported.
+  of the torque applied) are measured and reported. Before the first torque of a run (or
+  after a reset) the drives count the command age from the first state: a controller that
+  never answers is a dead one, and after ``drive.hold_periods`` the drive watchdog acts on it
+  (balance loop) instead of leaving the vehicle with no torque.
 
 Open-ended runs (``open_ended``, bringup ``--duration 0``): no step limit, the plant runs until
 it is stopped (SIGINT); a fall pauses it (nothing is published, WARN on ``/diagnostics``) until
@@ -151,6 +154,7 @@ class PlantNode(StackNode):
         self.gate = LockstepGate()
         self.state_bytes: tuple[bytes, bytes, bytes] | None = None
         self.latest_torque: tuple[float, float, int | None] = (0.0, 0.0, None)
+        self.awaited_since_ns = 0  # stamp of the first state of the run (or after a reset)
         self.clock = RunClock()
         self.timing = RealtimeStats(cfg.sim.control_period)
         self.every(WATCHDOG_PERIOD, self._watchdog)
@@ -256,6 +260,7 @@ class PlantNode(StackNode):
         self.sim.reset_upright()
         self.fell = self.paused = False
         self.latest_torque = (0.0, 0.0, None)
+        self.awaited_since_ns = self.sim.t_ns
         self.reset_stage = None
         self.resets += 1
         self.get_logger().info(f'reset: upright at t = {self.sim.t:.4f} s, '
@@ -269,6 +274,7 @@ class PlantNode(StackNode):
 
     def _start(self) -> None:
         self.started = True
+        self.awaited_since_ns = self.sim.t_ns
         self.clock.start(time.monotonic())
         self.get_logger().info('start')
         self._publish_state()
@@ -360,7 +366,8 @@ class PlantNode(StackNode):
         """The torque of the current state is known: step, or end after state N / a fall.
 
         ``age_ns``: plant time minus the torque's stamp (realtime; the drive's watchdog acts
-        on it), None before any torque arrived; 0 in lockstep (always the torque of the step).
+        on it), counted from the first state of the run before any torque arrived; 0 in lockstep
+        (always the torque of the step).
         """
         if self.reset_stage is not None:  # the torque of the last state: quiet now
             self._reset_progress()
@@ -417,7 +424,9 @@ class PlantNode(StackNode):
         tau_l, tau_r, stamp = self.latest_torque
         if self.timing.tick(late, self.sim.t_ns, stamp):
             self.counters[OVERRUNS] += 1
-        self._advance(tau_l, tau_r, None if stamp is None else self.sim.t_ns - stamp)
+        # No torque yet: the command is as old as the run (a zero command since its start).
+        self._advance(tau_l, tau_r, self.sim.t_ns - (self.awaited_since_ns if stamp is None
+                                                     else stamp))
 
     def _finish(self) -> None:
         self.finished = True
