@@ -54,6 +54,9 @@ BUDGET = {'default': 30.0, 'paper': 7.0}
 LAST_START = {'default': 25.0, 'paper': 5.5}
 TORQUE_LIMIT = DriveParams().torque_limit  # N*m: the plant's motor-drive limit
 NS = '/wip'
+#: Plant states every shared-graph case observes after its action (0.05 s of sim time at
+#: 1 ms): a case judges the graph running after the fault, also when it ends quickly.
+CASE_STEPS = 50
 NODES = ('command', 'trajectory_generator', 'reference_model', 'adaptive_controller', 'plant')
 OUTSIDER = 'fault_outsider'
 CONTROLLER_FIELDS = ('z_yaw', 'z_tilt', 'theta_hat_0', 'theta_hat_1', 'theta_hat_2',
@@ -416,11 +419,13 @@ class Campaign:
         notes: list[str] = []
         if case.family == 'topic':
             res, recs = g.ask({'action': 'inject', 'topic': case.target, 'kind': case.kind,
-                               'nodes': nodes, 'settle': 0.3})
+                               'nodes': nodes, 'settle': 0.3,
+                               'steps': CASE_STEPS})
             notes.append(f'{res.get("sent", 0)} sent')
         elif case.family == 'setparam':
             res, recs = g.ask({'action': 'setparam', 'node': case.target, 'name': case.kind,
-                               'value': case.value, 'nodes': nodes, 'settle': 0.1})
+                               'value': case.value, 'nodes': nodes, 'settle': 0.1,
+                               'steps': CASE_STEPS})
             param = res.get('param') or {}
             if param.get('successful') is not False:
                 failures.append(f'{case.kind}={case.value} not refused: {param}')
@@ -431,7 +436,8 @@ class Campaign:
             g.signal(case.target, signal.SIGSTOP)
             time.sleep(1.0)  # the fault: the process is frozen for a second
             g.signal(case.target, signal.SIGCONT)
-            res, recs = g.ask({'action': 'observe', 'nodes': nodes, 'settle': 1.0})
+            res, recs = g.ask({'action': 'observe', 'nodes': nodes, 'settle': 1.0,
+                               'steps': CASE_STEPS})
             advanced = (res['stamp_after_ns'] or 0) / 1e9
             if advanced <= stamp0 and not g.dead():
                 failures.append(f'the graph did not resume after SIGCONT (at {stamp0:.3f} s)')
@@ -693,6 +699,9 @@ def run_start(config: str, kind: str, directory: Path, env: dict[str, str]) -> R
 def environment(domain_id: int) -> dict[str, str]:
     """As ``test/conftest.py``'s ``ros_env``: own domain, localhost, this checkout first."""
     env = ros_environment(domain_id)
+    # Every case waits for a report of every node after it: at 5 Hz rather than the nodes'
+    # steady 1 Hz (a change is published at once anyway; the counts are the same).
+    env['WIP_DIAGNOSTICS_PERIOD'] = '0.2'
     env['PYTHONPATH'] = os.pathsep.join(p for p in (str(REPO), env.get('PYTHONPATH', '')) if p)
     return env
 

@@ -22,7 +22,10 @@ other program could publish. It
   "kind": K}``, ``{"action": "setparam", "node": N, "name": P, "value": V}`` or
   ``{"action": "observe"}``, each with an optional ``"settle"`` (s, wall): after the action the
   outsider waits until every node in ``"nodes"`` has published ``/diagnostics`` at least
-  ``settle`` s after the action ended, so that the counters in the answer include the case.
+  ``settle`` s after the action ended, so that the counters in the answer include the case;
+  with ``"steps": M`` it first waits (up to ``DIAG_TIMEOUT``) until M more plant states have
+  arrived, so that a case always observes the graph running after it (``advanced`` in the
+  answer: whether they did).
 
 Kinds of injection (see :func:`Injector.messages`): ``nonfinite``, ``huge``, ``wrong_length``,
 ``wrong_labels`` (joint names for ``joint_states``), ``past_stamp`` (0 s), ``future_10``,
@@ -323,6 +326,14 @@ class Outsider(Node):
         j = self.cs_labels.index('tau_right [N*m]')
         return [row[i], row[j]] if len(row) > max(i, j) else []
 
+    def wait_steps(self, executor: SingleThreadedExecutor, steps: int) -> bool:
+        deadline = time.monotonic() + DIAG_TIMEOUT
+        while self.steps < steps:
+            if time.monotonic() > deadline:
+                return False
+            executor.spin_once(timeout_sec=0.01)
+        return True
+
     def wait_diag(self, executor: SingleThreadedExecutor, nodes: list[str], after: float) -> bool:
         deadline = time.monotonic() + DIAG_TIMEOUT
         while time.monotonic() < deadline:
@@ -345,8 +356,10 @@ class Outsider(Node):
         except Exception as exc:  # reported to the harness, which fails the case with it
             out['error'] = f'{type(exc).__name__}: {exc}'
         ended = time.monotonic()
+        out['advanced'] = self.wait_steps(executor, self.steps + int(req.get('steps', 0)))
         out['diag_fresh'] = self.wait_diag(executor, req.get('nodes', []),
-                                           ended + float(req.get('settle', 0.3)))
+                                           max(ended + float(req.get('settle', 0.3)),
+                                               time.monotonic()))
         out['diag_after'] = {n: self.diag.get(n) for n in req.get('nodes', [])}
         out['stamp_after_ns'] = self.latest_stamp_ns('joint_states')
         out['window'] = self.window()

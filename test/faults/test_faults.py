@@ -25,26 +25,17 @@ def test_shared_graph_case_leaves_the_vehicle_up_and_is_counted(campaigns, recor
     assert result.passed, result.detail
 
 
-@pytest.mark.timeout(180)
-@pytest.mark.parametrize('config', CONFIGS)
-@pytest.mark.parametrize('node', [c.target for c in harness.kill_cases()])
-def test_a_killed_node_leaves_the_others_running_and_the_torque_safe(campaigns, fault_env,
-                                                                     record, tmp_path, config,
-                                                                     node):
-    campaigns(config).close()  # one graph at a time
-    result = harness.run_kill(config, node, tmp_path / 'graph', fault_env)
-    record(result)
-    assert result.passed, result.detail
+REALTIME = harness.kill_cases() + harness.absent_cases()
+RUNNERS = {'kill': harness.run_kill, 'absent': harness.run_absent}
 
 
 @pytest.mark.timeout(180)
 @pytest.mark.parametrize('config', CONFIGS)
-@pytest.mark.parametrize('node', [c.target for c in harness.absent_cases()])
-def test_an_absent_node_leaves_the_vehicle_to_the_drives_balance_loop(campaigns, fault_env,
-                                                                      record, tmp_path, config,
-                                                                      node):
+@pytest.mark.parametrize('case', REALTIME, ids=[f'{c.family}:{c.target}' for c in REALTIME])
+def test_a_killed_or_absent_node_leaves_the_others_running_and_the_vehicle_up(
+        campaigns, fault_env, record, tmp_path, config, case):
     campaigns(config).close()  # one graph at a time
-    result = harness.run_absent(config, node, tmp_path / 'graph', fault_env)
+    result = RUNNERS[case.family](config, case.target, tmp_path / 'graph', fault_env)
     record(result)
     assert result.passed, result.detail
 

@@ -152,3 +152,23 @@ def test_wildcard_block_keys_of_other_nodes_are_ignored_own_section_typos_are_no
     assert wait_exit(typo.proc, 60, 'the plant to refuse') == 2
     assert 'vehicle.MM' in typo.errors() and 'robot_description' not in typo.errors().split(
         'cannot start')[-1]
+
+
+def test_the_diagnostics_period_knob_is_validated():
+    from wip_control.ros.diagnostics import PERIOD, PERIOD_ENV, period_from_environment
+    assert period_from_environment({}) == PERIOD
+    assert period_from_environment({PERIOD_ENV: ' 0.2 '}) == 0.2
+    for bad in ('abc', 'nan', 'inf', '0', '-1', '0.01', '61'):
+        with pytest.raises(ValueError, match=PERIOD_ENV):
+            period_from_environment({PERIOD_ENV: bad})
+
+
+@pytest.mark.timeout(60)
+def test_a_bad_diagnostics_period_stops_the_node_naming_the_variable(processes, tmp_path):
+    path = params_with(tmp_path, 'reference_model')
+    env = dict(processes.env, WIP_DIAGNOSTICS_PERIOD='fast')
+    managed = processes.start('reference_model', graph.command(
+        'reference_model', graph.ros_arguments('reference_model', str(path))), env=env)
+    assert wait_exit(managed.proc, 40, 'reference_model to refuse the period') == 2
+    err = managed.errors()
+    assert "WIP_DIAGNOSTICS_PERIOD='fast'" in err and 'Traceback' not in err, err[-2000:]

@@ -5,10 +5,20 @@ The counters every node reports are named once in :mod:`wip_control.core.counter
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+import math
+import os
 from typing import Any
 
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+#: s: the steady ``/diagnostics`` period of every node (~1 Hz, like diagnostic_updater; a
+#: change is published at once besides). ``WIP_DIAGNOSTICS_PERIOD`` overrides it (a test knob:
+#: the fault suite waits for every node's report after each case).
+PERIOD = 1.0
+PERIOD_ENV = 'WIP_DIAGNOSTICS_PERIOD'
+PERIOD_RANGE = (0.05, 60.0)
 
 OK = 0
 WARN = 1
@@ -43,3 +53,22 @@ def status_values(status: DiagnosticStatus) -> dict[str, str]:
 def status_level(status: DiagnosticStatus) -> int:
     lvl = status.level
     return lvl[0] if isinstance(lvl, (bytes, bytearray)) else int(lvl)
+
+
+def period_from_environment(environ: Mapping[str, str] | None = None) -> float:
+    """The steady diagnostics period (s): :data:`PERIOD`, or ``WIP_DIAGNOSTICS_PERIOD``.
+
+    Raises ``ValueError`` naming the variable for a value that is not a number within
+    :data:`PERIOD_RANGE`.
+    """
+    text = (os.environ if environ is None else environ).get(PERIOD_ENV, '').strip()
+    if not text:
+        return PERIOD
+    lo, hi = PERIOD_RANGE
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not lo <= value <= hi:
+        raise ValueError(f'{PERIOD_ENV}={text!r}: must be a number of seconds in [{lo}, {hi}]')
+    return value

@@ -13,8 +13,8 @@ from rclpy.parameter import Parameter
 
 from wip_control.core.counters import COUNTERS, MESSAGES_REJECTED
 from wip_control.core.gates import JointStateGate
-from wip_control.ros.diagnostics import diagnostic_array, OK, WARN
-from wip_control.ros.errors import InputError
+from wip_control.ros.diagnostics import diagnostic_array, OK, period_from_environment, WARN
+from wip_control.ros.errors import InputError, StartupError
 from wip_control.ros.params import NodeParameters
 from wip_control.ros.qos import DIAGNOSTICS_QOS
 from wip_control.ros.scheduler import Periodic
@@ -65,7 +65,11 @@ class StackNode(Node):
                                      on_change=self.on_config_change)
         self.cfg = self.params.config
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
-        self.every(1.0, lambda late: self.publish_diagnostics())
+        try:
+            period = period_from_environment()
+        except ValueError as exc:
+            raise StartupError(f'{self.get_fully_qualified_name()}: {exc}') from None
+        self.every(period, lambda late: self.publish_diagnostics())
         # Readiness and publisher matches are re-checked often: a start waits on them.
         self.every(0.1, lambda late: self.diagnostics_changed())
 
