@@ -511,7 +511,12 @@ def run_kill(config: str, node: str, directory: Path, env: dict[str, str]) -> Re
         # vehicle: its controller has answered (on a loaded machine the plant may start before
         # every endpoint of the chain has matched; the drives balance meanwhile)
         deadline = time.monotonic() + ANSWER_WAIT
-        while not len(g.ask({'action': 'observe'})[1]['tau']):
+        states_before: list[np.ndarray] = []  # the plant states seen before the kill
+        while True:
+            before = g.ask({'action': 'observe'})[1]
+            states_before.append(before['js'])
+            if len(before['tau']):
+                break
             if time.monotonic() > deadline:
                 raise TimeoutError(f'no torque from the controller within {ANSWER_WAIT} s '
                                    f'of the plant reaching {KILL_AT} s')
@@ -558,17 +563,30 @@ def run_kill(config: str, node: str, directory: Path, env: dict[str, str]) -> Re
     elif node == 'plant':
         # A stale controller reports ERROR and goes silent (no torque into a dead plant).
         ctrl = (res.get('diag_after') or {}).get(fqn('adaptive_controller')) or {}
-        # Answers to states published before the kill may still arrive late on a loaded
-        # machine (the chain drains its queues); a stream lasting 2 s after the kill is a
-        # controller that keeps commanding a dead plant.
-        late_tau = tau[tau[:, 0] > wall_kill + 2.0] if len(tau) else tau  # wall s
+        # On a loaded machine the chain may still drain its queues for seconds after the
+        # kill: answers to states the plant published before it died, each once, are not
+        # commands into a dead plant. A torque for a state the plant never published, or a
+        # second one for the same state (realtime never republishes), is; and at the end the
+        # controller must be silent (stale, ERROR).
+        # (The observer may miss a state under load: only a stamp beyond the newest state it
+        # saw by more than 10 periods counts as one the plant never published.)
+        seen = np.concatenate([*states_before, js])[:, 0]
+        newest = int(seen.max()) if len(seen) else -1
+        stamps = np.round(tau[:, 1] * 1e9).astype(np.int64) if len(tau) else np.zeros(0, int)
+        invented = [k for k in stamps if int(k) > newest + 10 * cfg.plant.sim.period_ns]
+        repeated = len(stamps) - len(set(stamps.tolist()))
         if ctrl.get('level') != 2 or 'stale' not in ctrl.get('message', ''):
             failures.append(f'the controller does not report its state stale: '
                             f'{ctrl.get("message")!r}')
-        elif len(late_tau):
-            failures.append(f'the controller kept commanding ({len(late_tau)} torques)')
+        elif invented or repeated:
+            failures.append(f'the controller kept commanding: {len(invented)} torques for '
+                            f'states the plant never published, {repeated} repeated')
         else:
-            notes.append('controller reports stale state and commands nothing')
+            late = tau[tau[:, 0] > wall_kill][:, 0] if len(tau) else np.zeros(0)
+            notes.append('controller reports stale state and commands nothing; '
+                         f'{len(late)} answers to earlier states drained after the kill'
+                         + (f' (the last {late.max() - wall_kill:.2f} s after)' if len(late)
+                            else ''))
     if node != 'plant':
         if fell(res):
             tilt = js[:, 3] if len(js) else np.zeros(1)
