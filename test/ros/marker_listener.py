@@ -4,6 +4,10 @@
 (visualization_msgs/MarkerArray), ``<ns>/joint_states`` and ``<ns>/odom`` and rewrites OUT.json
 every 0.2 s with, per stamp (ns, as a string key): the body marker's pose and the frame, the
 joint-state tilt (``tilt_joint`` position), the odometry pose (x, y, yaw from the quaternion).
+
+Once each of the three subscriptions has matched a publisher it reports ``ready`` on
+``/diagnostics`` as ``<ns>/marker_listener``, so a plant that waits for it (``wait_for_nodes``)
+starts only when the listener hears every state from the first one.
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ import math
 from pathlib import Path
 import sys
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -58,14 +63,20 @@ def main() -> int:
         if len(doc['odom']) > KEEP:
             del doc['odom'][next(iter(doc['odom']))]
 
-    node.create_subscription(MarkerArray, f'{args.ns}/viz/markers', on_markers, 10)
-    node.create_subscription(JointState, f'{args.ns}/joint_states', on_joints, qos)
-    node.create_subscription(Odometry, f'{args.ns}/odom', on_odom, qos)
+    subs = [node.create_subscription(MarkerArray, f'{args.ns}/viz/markers', on_markers, 10),
+            node.create_subscription(JointState, f'{args.ns}/joint_states', on_joints, qos),
+            node.create_subscription(Odometry, f'{args.ns}/odom', on_odom, qos)]
+    diagnostics = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
 
     def write() -> None:
         tmp = args.out.with_suffix('.tmp')
         tmp.write_text(json.dumps(doc))
         tmp.replace(args.out)
+        ready = all(sub.get_publisher_count() > 0 for sub in subs)
+        status = DiagnosticStatus(name=f'{args.ns}/marker_listener', hardware_id='test',
+                                  message='ready' if ready else 'waiting for publishers',
+                                  values=[KeyValue(key='ready', value=str(ready).lower())])
+        diagnostics.publish(DiagnosticArray(status=[status]))
 
     node.create_timer(0.2, write)
     executor = SingleThreadedExecutor()
