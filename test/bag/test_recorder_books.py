@@ -130,6 +130,17 @@ def test_stamp_gaps_of_float_arrays_and_one_loss_report_per_increase():
     assert '+1 messages lost' in rec.loss_report()
 
 
+def test_an_unstamped_float_array_has_no_stamp_gaps():
+    # `recorder -a` also takes the bare efforts [tau_left, tau_right]: a torque is not a stamp
+    # (it once reported 630681 missing stamp steps over a 2 s run).
+    rec = books.TopicRecord('/wip/effort_controller/commands', FLOAT_ARRAY, publishers=1)
+    for k, tau in enumerate((-8.46, 3.1, -0.2)):
+        rec.received(_float_array(tau), k + 1)
+    assert rec.stamps is None and rec.loss() == (0, 0, 0) and rec.loss_report() is None
+    fleet = books.TopicRecord('/wip2/controller_state', FLOAT_ARRAY, publishers=1)
+    assert fleet.stamps is not None
+
+
 def test_stats_ready_document_statuses_and_report(tmp_path):
     ok = books.TopicRecord('/clock', books.CLOCK_TYPE, publishers=1, count=3)
     lossy = books.TopicRecord('/wip/odom', 'nav_msgs/msg/Odometry', publishers=1,
