@@ -52,6 +52,20 @@ def launch_module(monkeypatch):
     return module
 
 
+def shut_down(actions: list) -> Path:
+    """Run the launch's shutdown handlers (as launch does at its end); the params directory,
+    which they must have removed."""
+    nodes = [a for a in actions if type(a).__name__ == 'Node']
+    directory = Path(nodes[0].kwargs['parameters'][0]).parent
+    assert directory.name.startswith('wip_launch_') and directory.is_dir()
+    on_shutdown = [a.args[0] for a in actions if type(a).__name__ == 'RegisterEventHandler'
+                   and 'on_shutdown' in a.args[0].kwargs]
+    assert len(on_shutdown) == 1
+    for action in on_shutdown[0].kwargs['on_shutdown']:
+        action.kwargs['function']({})
+    return directory
+
+
 @pytest.mark.parametrize('controller', ['adaptive', 'baseline'])
 def test_launch_file_starts_what_bringup_starts(launch_module, controller, tmp_path):
     desc = launch_module.generate_launch_description()
@@ -87,14 +101,7 @@ def test_launch_file_starts_what_bringup_starts(launch_module, controller, tmp_p
     handler = next(a for a in actions if type(a).__name__ == 'RegisterEventHandler')
     assert handler.args[0].kwargs['target_action'] is nodes[-1]
     # No temporary directory is left behind: the launch's shutdown removes the params file's.
-    directory = Path(nodes[0].kwargs['parameters'][0]).parent
-    assert directory.name.startswith('wip_launch_') and directory.is_dir()
-    on_shutdown = [a.args[0] for a in actions if type(a).__name__ == 'RegisterEventHandler'
-                   and 'on_shutdown' in a.args[0].kwargs]
-    assert len(on_shutdown) == 1
-    for action in on_shutdown[0].kwargs['on_shutdown']:
-        action.kwargs['function']({})
-    assert not directory.exists()
+    assert not shut_down(actions).exists()
 
 
 def test_launch_arguments_of_issue_11(launch_module):
@@ -107,7 +114,8 @@ def test_launch_arguments_of_issue_11(launch_module):
                 if type(e).__name__ == 'DeclareLaunchArgument'}
     opaque = next(e for e in entities if type(e).__name__ == 'OpaqueFunction')
     context = dict(defaults, mode='realtime', duration='0', command='false', viz='true')
-    nodes = [a for a in opaque.kwargs['function'](context) if type(a).__name__ == 'Node']
+    actions = opaque.kwargs['function'](context)
+    nodes = [a for a in actions if type(a).__name__ == 'Node']
     names = [n.kwargs['name'] for n in nodes]
     assert names == [n.name for n in graph.nodes_for('adaptive', command=False)] + ['viz']
     doc = yaml.safe_load(Path(nodes[0].kwargs['parameters'][0]).read_text())
@@ -118,6 +126,7 @@ def test_launch_arguments_of_issue_11(launch_module):
     assert doc['/**/trajectory_generator']['ros__parameters']['shaping']['enabled'] is True
     assert nodes[-1].kwargs['parameters'][1] == {'wheel_radius': 0.5, 'track': 1.0,
                                                  'body_length': 1.0}
+    assert not shut_down(actions).exists()
 
 
 def test_launch_file_fleet_starts_one_stack_per_vehicle_on_its_own_clock(launch_module):
@@ -163,3 +172,4 @@ def test_launch_file_fleet_starts_one_stack_per_vehicle_on_its_own_clock(launch_
     assert handlers[0](None, None) == []  # the same plant twice does not count twice
     shutdown = handlers[1](None, None)
     assert len(shutdown) == 1 and type(shutdown[0]).__name__ == 'EmitEvent'
+    assert not shut_down(actions).exists()
