@@ -26,7 +26,8 @@ Loss detection (published in ``/diagnostics`` and printed at exit):
   topic the gaps cannot be attributed and are reported as ``dds_gaps_unattributed``.
 - ``stamp_gaps``: missing steps in the stamps (``data[0]``) of the stack's stamped
   Float64MultiArray topics (tilt_reference, reference_model, wheel_torque_cmd, controller_state
-  in any namespace; not e.g. the bare effort commands), i.e. steps lost anywhere upstream. Publisher-side send counts are not available.
+  in any namespace; not e.g. the bare effort commands), i.e. steps lost anywhere upstream.
+  Publisher-side send counts are not available.
 
 Why no executor for the recorded topics: in this rclpy build ``EventsExecutor`` cannot deliver
 message info (source timestamp, sequence number) and the default executor costs 110-270 us per
