@@ -57,19 +57,25 @@ def _bringup(run_dir: Path, args: list[str], prefix: list[str] | None = None,
 
 
 def fleet_run(workdir: Path, n: int, composed: bool, duration: float,
-              start_timeout: float) -> dict:
+              start_timeout: float, discovery: str = 'localhost') -> dict:
     label = f'n{n}_{"composed" if composed else "separate"}'
     with processes.allocate_domain_id() as lease:
         doc = _bringup(workdir / label, ['--vehicles', str(n), '--duration', str(duration),
                                          '--set', f'plant.start_timeout={start_timeout!r}',
+                                         '--discovery', discovery,
                                          *(['--composed'] if composed else [])],
-                       env=processes.ros_environment(lease.domain_id))
+                       env=processes.ros_environment(lease.domain_id,
+                                                     localhost_only=discovery == 'localhost'))
     if 'error' in doc:
         return doc
     vehicles = doc.get('vehicles') or {'/wip': {'plant': doc['plant'], 'cpu_s': doc['cpu_s'],
                                                 'steps': doc['steps']}}
     rates, cpu_step, cores = [], [], []
-    for v in vehicles.values():
+    for ns, v in vehicles.items():
+        if not float(v['plant'].get('wall_s') or 0.0) > 0.0:  # a plant that never stepped
+            return {'error': f'{ns}: the plant ran {v["plant"].get("step", 0)} steps in '
+                             f'{v["plant"].get("wall_s")} s of wall time; '
+                             + (doc.get('note') or ''), 'load': doc['load']}
         rates.append(float(v['plant']['steps_per_s']))
         cpu = sum(c for name, c in v['cpu_s'].items() if name not in ('recorder', 'bringup'))
         cpu_step.append(cpu / max(int(v['plant']['step']), 1))  # the plant's steps
@@ -165,13 +171,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--start-timeout', type=float, default=300.0,
                     help='plant.start_timeout: 5 N processes take long to start on 2 loaded '
                          "cores (the config's 30 s is too short for N = 8)")
+    ap.add_argument('--discovery', choices=('localhost', 'subnet'), default='localhost',
+                    help="bringup's --discovery: with localhost, 40 participants (N = 8 "
+                         'separate) do not all discover each other here; subnet (multicast) '
+                         'does')
     args = ap.parse_args(argv)
     # SIGTERM (a timeout, a CI cancel) unwinds like Ctrl-C: the network namespaces, the
     # leases and the child processes are cleaned up by their context managers.
     signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum))
     sizes = [int(x) for x in args.vehicles.split(',')]
     print(f'fleet scaling: paper scenario, lockstep, {args.duration:g} s simulated '
-          f'({int(args.duration * 1000)} steps) per vehicle, no recording; '
+          f'({int(args.duration * 1000)} steps) per vehicle, no recording, '
+          f'{args.discovery} discovery; '
           f'{os.cpu_count()} CPUs')
     print('| N | processes | steps/s per vehicle (min-max) | sum steps/s | CPU per vehicle '
           'per step (us) | cores per vehicle | load avg |')
@@ -184,7 +195,8 @@ def main(argv: list[str] | None = None) -> int:
                     print(f'| {n} | separate | skipped (--max-separate {args.max_separate}) '
                           '| | | | |')
                     continue
-                r = fleet_run(work, n, composed, args.duration, args.start_timeout)
+                r = fleet_run(work, n, composed, args.duration, args.start_timeout,
+                              args.discovery)
                 kind = f'{"composed" if composed else "separate"} ' \
                        f'({n if composed else 5 * n})'
                 if 'error' in r:

@@ -153,9 +153,10 @@ class RealtimeStats:
         """Jitter p50/p99 (us) and command age p50/p99 (ms, and control periods) of the kept
         ticks, and their maxima over the whole run, if any.
 
-        The command age is plant time minus the stamp of the torque applied: one period is the
-        normal realtime delay (the torque of state k arrives during period k and is applied at
-        k + 1), each further period is a tick that held an older torque.
+        The command age is plant time minus the stamp of the torque applied: 0 when the chain
+        answered state k before the tick that steps from k (the torque of k is applied from k,
+        as in lockstep), one period when the answer missed that tick, and each further period
+        is a tick that held an older torque.
         """
         out: dict[str, float] = {}
         if self.late:
