@@ -9,6 +9,8 @@ from rosbags.typesys import get_typestore, Stores
 from wip_control.bag.loss import (
     float64_array_first,
     Float64ArrayFirst,
+    is_stamped_array,
+    newest_stamps_ns,
     SequenceGapCounter,
     StampGapCounter,
 )
@@ -70,3 +72,17 @@ def test_first_element_is_read_from_cdr_with_and_without_cache():
     assert first(other) == 7.5
     assert first(_array([], labels=())) is None
     assert float64_array_first(b'\x00\x01\x00') is None
+
+
+def test_only_the_stacks_stamped_arrays_have_a_stamp():
+    array = 'std_msgs/msg/Float64MultiArray'
+    assert is_stamped_array('/wip/wheel_torque_cmd', array)
+    assert is_stamped_array('/wip3/controller_state', array)  # a fleet's namespace
+    assert not is_stamped_array('/wip/effort_controller/commands', array)  # bare efforts
+    assert not is_stamped_array('/wip/wheel_torque_cmd', 'std_msgs/msg/String')
+    torque = _array([0.004, -8.5, -8.4], labels=('stamp [s]', 'tau_left [N*m]',
+                                                 'tau_right [N*m]'))
+    efforts = _array([-8.5, -8.4], labels=('tau_left [N*m]', 'tau_right [N*m]'))
+    newest = newest_stamps_ns([('/wip/wheel_torque_cmd', array, torque),
+                               ('/wip/effort_controller/commands', array, efforts)])
+    assert newest == {'/wip/wheel_torque_cmd': 4_000_000}

@@ -19,20 +19,15 @@ from typing import Any
 
 from wip_control.bag.loss import (
     Float64ArrayFirst,
+    is_stamped_array,
     SequenceGapCounter,
     StampGapCounter,
     time_first_ns,
 )
 from wip_control.bag.metadata import BagError
 from wip_control.bag.msgdefs import message_definition, type_description_hash
-from wip_control.wire.layouts import ARRAY_LAYOUTS
 
 CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
-FLOAT_ARRAY_TYPE = 'std_msgs/msg/Float64MultiArray'
-# The stack's arrays whose data[0] is the step's stamp, by their name in any namespace. Other
-# Float64MultiArray topics (`-a` records e.g. the bare `effort_controller/commands`) carry no
-# stamp: their data[0] is not counted as one.
-STAMPED_ARRAYS = frozenset(ARRAY_LAYOUTS)
 
 
 @dataclass
@@ -58,8 +53,7 @@ class TopicRecord:
     reported: tuple[int, int, int] = (0, 0, 0)  # loss counters at the last log line
 
     def __post_init__(self) -> None:
-        if self.type == FLOAT_ARRAY_TYPE and self.stamps is None and \
-                self.name.rsplit('/', 1)[-1] in STAMPED_ARRAYS:
+        if self.stamps is None and is_stamped_array(self.name, self.type):
             self.stamps = StampGapCounter()
             self.first = Float64ArrayFirst()
 

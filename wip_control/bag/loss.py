@@ -8,11 +8,12 @@ Two independent signals, both cheap enough for every message:
   recorder (reader queue overflow, best-effort drop). The number is per *publisher*, and the
   message info does not say which publisher sent a sample, so the count is exact only while the
   topic has one publisher; the caller says when that holds.
-- :class:`StampGapCounter`: every ``std_msgs/Float64MultiArray`` of the stack carries in
-  ``data[0]`` the stamp (simulation time, s) of the plant state it was computed from. With a
-  fixed control period ``Tc``, consecutive stamps differ by ``Tc``; a difference of ``m * Tc``
-  (``m >= 2``) means ``m - 1`` steps are missing from the stream, wherever they were lost
-  (upstream node, DDS, recorder). ``Tc`` is estimated online as the smallest increment.
+- :class:`StampGapCounter`: every stamped ``std_msgs/Float64MultiArray`` of the stack
+  (:func:`is_stamped_array`) carries in ``data[0]`` the stamp (simulation time, s) of the plant
+  state it was computed from. With a fixed control period ``Tc``, consecutive stamps differ by
+  ``Tc``; a difference of ``m * Tc`` (``m >= 2``) means ``m - 1`` steps are missing from the
+  stream, wherever they were lost (upstream node, DDS, recorder). ``Tc`` is estimated online as
+  the smallest increment.
 
 :func:`float64_array_first` reads ``data[0]`` from the CDR bytes of a ``Float64MultiArray``
 with the one walker of those bytes (:mod:`wip_control.wire.cdr`); :class:`Float64ArrayFirst`
@@ -31,6 +32,18 @@ import math
 import struct
 
 from wip_control.wire import cdr
+from wip_control.wire.layouts import ARRAY_LAYOUTS
+
+FLOAT_ARRAY = 'std_msgs/msg/Float64MultiArray'
+# The stack's arrays whose data[0] is the step's stamp, by their name in any namespace. Other
+# Float64MultiArray topics (`recorder -a` takes e.g. the bare `effort_controller/commands`)
+# carry no stamp: their data[0] is not one.
+STAMPED_ARRAYS = frozenset(ARRAY_LAYOUTS)
+
+
+def is_stamped_array(topic: str, msg_type: str) -> bool:
+    """Whether ``data[0]`` of ``topic`` (type ``msg_type``) is the stamp of a stack step."""
+    return msg_type == FLOAT_ARRAY and topic.rsplit('/', 1)[-1] in STAMPED_ARRAYS
 
 
 @dataclass
@@ -142,7 +155,6 @@ def float64_array_first(buffer: bytes) -> float | None:
 #: first, or rosgraph_msgs/Clock): their stamp is the 8 bytes after the CDR encapsulation.
 TIME_FIRST_TYPES = frozenset({'sensor_msgs/msg/JointState', 'nav_msgs/msg/Odometry',
                               'rosgraph_msgs/msg/Clock', 'diagnostic_msgs/msg/DiagnosticArray'})
-FLOAT_ARRAY = 'std_msgs/msg/Float64MultiArray'
 
 
 def time_first_ns(data: bytes) -> int:
@@ -152,12 +164,13 @@ def time_first_ns(data: bytes) -> int:
     return max(0, sec * 1_000_000_000 + nanosec)
 
 
-def message_stamp_ns(msg_type: str, data: bytes) -> int | None:
-    """The stamp [ns] of one message of the stack: ``header.stamp`` or the ``/clock`` value for
-    :data:`TIME_FIRST_TYPES`, ``data[0]`` (s) for ``Float64MultiArray``; ``None`` otherwise."""
+def message_stamp_ns(topic: str, msg_type: str, data: bytes) -> int | None:
+    """The stamp [ns] of one message of the stack on ``topic``: ``header.stamp`` or the
+    ``/clock`` value for :data:`TIME_FIRST_TYPES`, ``data[0]`` (s) for a stamped array
+    (:func:`is_stamped_array`); ``None`` otherwise."""
     if msg_type in TIME_FIRST_TYPES:
         return time_first_ns(data)
-    if msg_type == FLOAT_ARRAY:
+    if is_stamped_array(topic, msg_type):
         first = float64_array_first(data)
         return None if first is None or not math.isfinite(first) else round(first * 1e9)
     return None
@@ -167,7 +180,7 @@ def newest_stamps_ns(messages: Iterable[tuple[str, str, bytes]]) -> dict[str, in
     """Newest stamp [ns] per topic of ``(topic, type, data)`` items (unstamped types left out)."""
     newest: dict[str, int] = {}
     for topic, msg_type, data in messages:
-        stamp = message_stamp_ns(msg_type, data)
+        stamp = message_stamp_ns(topic, msg_type, data)
         if stamp is not None and stamp > newest.get(topic, -1):
             newest[topic] = stamp
     return newest
