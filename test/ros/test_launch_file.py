@@ -52,6 +52,17 @@ def launch_module(monkeypatch):
     return module
 
 
+def evaluate(launch_module, **arguments: str) -> list:
+    """The actions of the launch file for these launch arguments (the rest at their defaults),
+    as launch's OpaqueFunction would return them."""
+    entities = launch_module.generate_launch_description().args[0]
+    context = {e.args[0]: e.kwargs['default_value'] for e in entities
+               if type(e).__name__ == 'DeclareLaunchArgument'}
+    context.update(arguments)
+    opaque = next(e for e in entities if type(e).__name__ == 'OpaqueFunction')
+    return opaque.kwargs['function'](context)
+
+
 def shut_down(actions: list) -> Path:
     """Run the launch's shutdown handlers (as launch does at its end); the params directory,
     which they must have removed."""
@@ -68,14 +79,8 @@ def shut_down(actions: list) -> Path:
 
 @pytest.mark.parametrize('controller', ['adaptive', 'baseline'])
 def test_launch_file_starts_what_bringup_starts(launch_module, controller, tmp_path):
-    desc = launch_module.generate_launch_description()
-    entities = desc.args[0]
-    defaults = {e.args[0]: e.kwargs['default_value'] for e in entities
-                if type(e).__name__ == 'DeclareLaunchArgument'}
-    opaque = next(e for e in entities if type(e).__name__ == 'OpaqueFunction')
-    context = dict(defaults, config=str(PAPER), controller=controller, duration='2.5',
-                   mode='lockstep', set='plant.vehicle.M=16.0')
-    actions = opaque.kwargs['function'](context)
+    actions = evaluate(launch_module, config=str(PAPER), controller=controller,
+                       duration='2.5', mode='lockstep', set='plant.vehicle.M=16.0')
     nodes = [a for a in actions if type(a).__name__ == 'Node']
 
     expected = graph.nodes_for(controller)
@@ -108,13 +113,8 @@ def test_launch_arguments_of_issue_11(launch_module):
     """``command:=false`` leaves the scripted profile out (the generator starts without a
     command), ``viz:=true`` adds the viz node with the vehicle's dimensions, ``duration:=0`` is
     an open-ended plant, and ``mode:=realtime`` without ``config:=`` is the working config."""
-    desc = launch_module.generate_launch_description()
-    entities = desc.args[0]
-    defaults = {e.args[0]: e.kwargs['default_value'] for e in entities
-                if type(e).__name__ == 'DeclareLaunchArgument'}
-    opaque = next(e for e in entities if type(e).__name__ == 'OpaqueFunction')
-    context = dict(defaults, mode='realtime', duration='0', command='false', viz='true')
-    actions = opaque.kwargs['function'](context)
+    actions = evaluate(launch_module, mode='realtime', duration='0', command='false',
+                       viz='true')
     nodes = [a for a in actions if type(a).__name__ == 'Node']
     names = [n.kwargs['name'] for n in nodes]
     assert names == [n.name for n in graph.nodes_for('adaptive', command=False)] + ['viz']
@@ -133,14 +133,8 @@ def test_launch_file_fleet_starts_one_stack_per_vehicle_on_its_own_clock(launch_
     """``vehicles:=3`` with a per-vehicle override: the nodes, namespaces, clock remappings
     and the params file are bringup's for ``--vehicles 3 --set-vehicle 2 ...``; the launch
     shuts down only once every plant has exited."""
-    desc = launch_module.generate_launch_description()
-    entities = desc.args[0]
-    defaults = {e.args[0]: e.kwargs['default_value'] for e in entities
-                if type(e).__name__ == 'DeclareLaunchArgument'}
-    opaque = next(e for e in entities if type(e).__name__ == 'OpaqueFunction')
-    context = dict(defaults, config=str(PAPER), duration='1.0', vehicles='3',
-                   set_vehicle='2:plant.vehicle.M=12.0; 3:plant.vehicle.M=18.0')
-    actions = opaque.kwargs['function'](context)
+    actions = evaluate(launch_module, config=str(PAPER), duration='1.0', vehicles='3',
+                       set_vehicle='2:plant.vehicle.M=12.0; 3:plant.vehicle.M=18.0')
     nodes = [a for a in actions if type(a).__name__ == 'Node']
     expected = graph.nodes_for('adaptive')
     assert len(nodes) == 3 * len(expected)
