@@ -78,17 +78,30 @@
       tilt_limit: 0.05        # rad: holding it costs (d22/d23) M g L 0.05 = 88 N (132 N on the
                               # heaviest +-50 % plant) of the 400 N switching gain
       tilt_acc_limit: 0.5     # rad/s^2 (the linear term peaks near 0.3 in the 60 s sequence)
-      dob_bandwidth: 0.0      # forward-disturbance estimate off: with the nominal beta it halves
-                              # the nominal ripple but destabilises the beta = 5 m plants (README)
-      dob_length: 0.0         # observer beta (0: flat_length)
-      dob_limit: 0.5          # m/s^2
+      # [changed] forward-disturbance estimate, resonant at the 1 rad/s of Section VI's
+      # disturbances (unknown amplitude and phase), cancelled through the regulator equations of
+      # the cascade (README "Does adaptation earn its place?"). Error poles at -1 rad/s: stable
+      # on every +-50 % plant whatever its beta (the constant model with the nominal beta is not).
+      dob_bandwidth: 1.0      # rad/s
+      dob_frequency: 1.0      # rad/s
+      dob_length: 0.0         # initial beta estimate (0: flat_length)
+      dob_limit: 0.5          # m/s^2: amplitude bound of the estimate used
+      # Pi (row-major 6 x 2) and Gamma of the regulator equations for w0 = 1 rad/s:
+      # `python -m wip_control.core.design` prints them.
+      dob_state_gain: [0.0, 0.0, 0.0, 0.0, -0.0683407, -0.0225877, 0.0225877, -0.0683407,
+                       -0.0823497, 0.0, 0.0, -0.0823497]
+      dob_input_gain: [0.0683407, 0.0225877]
+      dob_beta_gain: 10000.0  # 1/(rad^2 s): beta_hat from the notched innovation (beta adapts)
+      # m: projection. Not below the design beta: with beta_hat <= 2.0 the frozen-beta_hat loop of
+      # the beta = 5 m corners is unstable; every beta_hat in [2.33, 6] is stable on all corners.
+      dob_beta_range: [2.3333333333333335, 6.0]
       honn_error_weights: [-0.316228, -3.697144, -6.077083, -9.119856, -50.830756, -21.92287]
                               # -P_s B_s of the design: the Lyapunov-consistent weight law
       x_err_limit: 0.5        # m: bounded position-error feedback (anti-windup after a push)
       accel_to_tilt: 0.10193679918450561   # 1/g: the tilt that holds a reference acceleration
       tilt_limit_bandwidth: 5.0            # rad/s: critically damped wall at the tilt limit
       flat_length: 2.3333333333333335      # m: beta = (M L^2 + I_M)/(M L), flat output s + beta alpha
-      ref_jerk_limit: 0.2     # m/s^3: bounds the non-minimum-phase dip to beta j / g = 0.05 m/s
+      ref_jerk_limit: 0.1     # m/s^3: bounds the non-minimum-phase dip to beta j / g = 0.024 m/s
       ref_accel_limit: 0.25   # m/s^2: = shaping.accel_limit
       ref_gains: [2.0, 8.0]   # 1/s: critically damped (8 = 4 x 2) tracking of the shaped v_d
     shaping:
@@ -137,6 +150,9 @@
       theta_max: 20.0
       z_at_gain_jump: continuous      # algebraic gains never jump; a run-time gamma_z change
                                       # is then bumpless (eta_l shifted, z continuous)
+      regressor_position: error       # [changed] |e| |xi_dot| instead of eq 53's |xi| |xi_dot|:
+                                      # yaw-invariant (the absolute yaw grows while turning)
+      bumpless_start: true            # [changed] eta_l(0) = -(e_dot + Lambda e): z(0) = 0
     geometry: {R: 0.5, d: 1.0}
     safety:
       torque_limit: 150.0     # [changed] N*m per wheel: K gives at most 0.25 K2 + 0.5 K1 = 140

@@ -106,7 +106,8 @@ def _adaptive(cfg, **kw):
 # so a kernel that ignored it would fail the 1e-9 bound). paper.yaml runs 3.3 s: its LQR
 # window restarts at tf = 3 s, where Lambda jumps ('continuous' shifts eta_l, 'jump' not).
 # default.yaml (stabilized, jerk-limited law) carries the disturbance observer after a_r; a
-# dob_limit of 1e-3 m/s^2 clips the estimate (the other branch of the observer's jerk term).
+# dob_limit of 1e-3 m/s^2 clips the estimate (the other branch of the observer's jerk term);
+# dob_frequency 0 is the constant model, the default the resonant one with the beta estimate.
 PAPER_Z = 3.3
 VARIANTS = {
     'z jump': ('paper.yaml', 'adaptive', PAPER_Z, None,
@@ -117,10 +118,22 @@ VARIANTS = {
     'honn errors, w0 uniform (stabilized law)': (
         'default.yaml', 'adaptive', 1.0, None,
         lambda c: _agict(c, honn_inputs='errors', w0_draw='uniform')),
-    'observer': ('default.yaml', 'adaptive', 1.0, None, lambda c: _agict(c, dob_bandwidth=3.0)),
+    'observer': ('default.yaml', 'adaptive', 1.0, None,
+                 lambda c: _agict(c, dob_bandwidth=3.0, dob_frequency=0.0)),
     'observer clipped': ('default.yaml', 'baseline', 3.0,
-                         lambda c: _agict(c, dob_bandwidth=3.0),
-                         lambda c: _agict(c, dob_bandwidth=3.0, dob_limit=1e-3)),
+                         lambda c: _agict(c, dob_bandwidth=3.0, dob_frequency=0.0),
+                         lambda c: _agict(c, dob_bandwidth=3.0, dob_frequency=0.0,
+                                          dob_limit=1e-3)),
+    'regressor error, bumpless start': (
+        'paper.yaml', 'adaptive', 1.0, None,
+        lambda c: _adaptive(c, regressor_position='error', bumpless_start=True)),
+    # default.yaml carries the resonant observer with the beta estimate: off, then clipped.
+    'resonant observer': ('default.yaml', 'adaptive', 3.0,
+                          lambda c: _agict(c, dob_bandwidth=0.0),
+                          lambda c: _agict(c, dob_bandwidth=1.0)),
+    'resonant observer clipped, beta fixed': (
+        'default.yaml', 'adaptive', 3.0, None,
+        lambda c: _agict(c, dob_limit=1e-3, dob_beta_gain=0.0)),
 }
 
 

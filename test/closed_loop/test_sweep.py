@@ -215,3 +215,19 @@ def test_frozen_configuration_is_the_stabilized_stack_with_zero_adaptation_gains
     for k in range(5):
         out = ctrl.step(k * 1e-3, np.array([0.5, 0.1]), np.array([0.2, 0.0]), ref)
     assert np.array_equal(out.theta_hat, np.asarray(ap.theta0))
+
+
+def test_adaptation_beats_the_frozen_stack_by_30_percent_on_random_plants():
+    # Issue 12's criterion on the first 20 plants of the README's N = 200 draw (seed 2013,
+    # +-50 %, random phases, the whole 60 s sequence): the adaptive stack's v_rms is at least
+    # 30 % below the frozen one's in the median and the 95th percentile, every run up. Measured
+    # on N = 200: 49 % and 53 %, so 30 % leaves room for the smaller sample; it fails if the
+    # disturbance estimate or its beta stops working (the frozen stack is the stack without it).
+    settings = SweepSettings(runs=20)
+    specs = build_specs(settings, [BUILT_IN['stabilized'], BUILT_IN['frozen']])
+    results = execute(specs, backend='serial')
+    v = {name: np.array([r['v_rms'] for r in results if r['configuration'] == name])
+         for name in ('stabilized', 'frozen')}
+    assert not any(r['fell'] for r in results)
+    for stat in (np.median, lambda a: np.percentile(a, 95)):
+        assert stat(v['stabilized']) <= 0.7 * stat(v['frozen'])

@@ -197,3 +197,32 @@ def test_a_change_of_gamma_z_at_run_time_is_bumpless():
     ctrl.params = AdaptiveParams(gamma_z=(3.0, 3.0))  # what set_gains does
     z_after = ctrl.step(5e-3, xi, xi_dot, ref).z
     assert np.abs(z_after - zs[-1]).max() <= 2 * np.abs(zs[-1] - zs[-2]).max() + 1e-12
+
+
+def test_error_regressor_is_yaw_invariant_and_eq53_is_not():
+    # The same tracking situation after 100 rad of turning: with 'error' the control is the same
+    # to rounding (|e| |xi_dot| does not see the heading); with eq 53's |xi| |xi_dot| the
+    # regressor term grows with the yaw and the torque changes.
+    rng = np.random.default_rng(3)
+    ref = _random_reference(rng)
+    shifted = ref._replace(xi_d=ref.xi_d + np.array([100.0, 0.0]))
+    state = initial_state(AdaptiveParams())
+    state[:4] = 1.0  # Theta_hat of 1 so every regressor term counts
+    xi, xi_dot = ref.xi_d + np.array([0.02, -0.01]), np.array([0.3, 0.05])
+    for position, invariant in (('error', True), ('absolute', False)):
+        p = AdaptiveParams(regressor_position=position)
+        a = control_law(state, xi, xi_dot, ref, p)
+        b = control_law(state, xi + np.array([100.0, 0.0]), xi_dot, shifted, p)
+        same = abs(a.tau1 - b.tau1) < 1e-9 and abs(a.tau2 - b.tau2) < 1e-9
+        assert same is invariant, position
+
+
+def test_bumpless_start_makes_z_zero_at_the_first_step():
+    # Rates that differ from the desired ones (the paper scenario's 0.05 rad/s): without the
+    # option z(0) = e_dot + Lambda e, which saturates the switching term; with it z(0) = 0.
+    ref = _sample(np.diag([5.0, 8.0]))
+    xi, xi_dot = np.array([0.12, -0.03]), np.array([0.05, 0.01])
+    plain = AdaptiveController(AdaptiveParams()).step(0.0, xi, xi_dot, ref)
+    assert np.abs(plain.z).max() > 0.04
+    bumpless = AdaptiveController(AdaptiveParams(bumpless_start=True)).step(0.0, xi, xi_dot, ref)
+    assert np.abs(bumpless.z).max() < 1e-15

@@ -4,8 +4,21 @@ import numpy as np
 import pytest
 
 from wip_control.core.config import load_config, packaged_config
-from wip_control.core.design import closed_loop_linearization, corner_plants
-from wip_control.core.disturbance_observer import initial_observer_state, observer_rhs
+from wip_control.core.design import (
+    closed_loop_linearization,
+    corner_plants,
+    disturbance_regulator,
+    forward_cascade,
+    tilt_reference_model,
+)
+from wip_control.core.disturbance_observer import (
+    beta_rate,
+    initial_observer_state,
+    observer_rhs,
+    regressor_rhs,
+    resonant_gains,
+    resonant_observer_rhs,
+)
 from wip_control.core.honn import AGICT, AGICTParams, DesiredForward, W_START
 
 
@@ -73,6 +86,150 @@ def test_observer_with_the_largest_beta_keeps_every_corner_stable_and_nominal_be
     # With the observer's beta >= the plant's the spurious loop through delta_hat only damps:
     # all 16 corners of +-50 % and the nominal plant stay stable (slowest mode the design's
     # -0.10 1/s). With the nominal beta (2.33 m) the beta = 5 m corners go unstable.
-    w = 'trajectory_generator.agict.dob_bandwidth=3.0'
-    assert _worst([w, 'trajectory_generator.agict.dob_length=5.0']) < -0.09
-    assert _worst([w]) > 1.0
+    w = ['trajectory_generator.agict.dob_bandwidth=3.0',
+         'trajectory_generator.agict.dob_frequency=0.0']
+    assert _worst([*w, 'trajectory_generator.agict.dob_length=5.0']) < -0.09
+    assert _worst(w) > 1.0
+
+
+# ---------------------------------------------------------------------------------------------
+# The resonant form, the beta estimate and the regulator.
+
+def test_resonant_gains_put_the_three_error_poles_at_minus_w():
+    for w, w0 in ((1.0, 1.0), (3.0, 1.0), (0.5, 2.0)):
+        l1, l2, l3 = resonant_gains(w, w0)
+        A = np.array([[-l1, 1.0, 0.0], [-l2, 0.0, 1.0], [-l3, -w0 ** 2, 0.0]])  # A - L C
+        assert np.allclose(np.poly(A), np.poly([-w, -w, -w]), atol=1e-12)
+
+
+def _resonant(beta_true, beta0, gain, T, w=1.0, w0=1.0, dt=1e-3, phase=0.7):
+    """Resonant observer (+ beta estimate) on v_dot = g alpha - beta alpha_ddot + delta with
+    delta = 0.03 sin(w0 t + phase) and a tilt moving at 0.3 and 2 rad/s (not at w0)."""
+    g = 9.81
+    q_hat, d_hat, r_hat, b = 0.0, 0.0, 0.0, beta0
+    f = [0.0, 0.0, 0.0]
+    v = 0.0
+    for k in range(int(T / dt)):
+        t = k * dt
+        alpha = 0.01 * np.sin(0.3 * t) + 0.005 * np.sin(2.0 * t)
+        alpha_dot = 0.003 * np.cos(0.3 * t) + 0.01 * np.cos(2.0 * t)
+        alpha_ddot = -0.0009 * np.sin(0.3 * t) - 0.02 * np.sin(2.0 * t)
+        delta = 0.03 * np.sin(w0 * t + phase)
+        o = resonant_observer_rhs(q_hat, d_hat, r_hat, v, alpha, alpha_dot, g, b, w, w0, 1.0)
+        *fd, phi = regressor_rhs(*f, alpha_dot, w, w0)
+        b_dot = beta_rate(b, o.innovation, phi, gain, 1.0, 6.0)
+        q_hat += dt * o.q_hat_dot
+        d_hat += dt * o.delta_hat_dot
+        r_hat += dt * o.rate_hat_dot
+        b += dt * b_dot
+        f = [f[i] + dt * fd[i] for i in range(3)]
+        v += dt * (g * alpha - beta_true * alpha_ddot + delta)
+    return t, o, b
+
+
+def test_resonant_observer_estimates_the_sinusoid_exactly_with_the_right_beta():
+    # Triple pole at -1: the initial error decays like t^2 e^-t (~3e-6 of it after 25 s), and
+    # the internal model leaves no steady error at w0, so both the disturbance and its rate
+    # are within 1e-4 of 0.03 m/s^2 (Euler at 1 ms adds ~1e-5).
+    t, o, _ = _resonant(2.33, 2.33, 0.0, 25.0)
+    assert o.delta == pytest.approx(0.03 * np.sin(t + 0.7), abs=1e-4)
+    assert o.rate == pytest.approx(0.03 * np.cos(t + 0.7), abs=1e-4)
+
+
+def test_beta_estimate_converges_to_the_plant_beta_and_the_ripple_does_not_bias_it():
+    # Plant beta 4.0, estimate from 2.33: the notch (s^2 + w0^2) removes the 1 rad/s disturbance
+    # from the innovation, so beta_hat goes to the plant's beta (within 2 %) on the tilt motion
+    # at 0.3 and 2 rad/s, and the disturbance estimate is then exact again.
+    t, o, b = _resonant(4.0, 2.33, 1e4, 60.0)
+    assert b == pytest.approx(4.0, rel=0.02)
+    assert o.delta == pytest.approx(0.03 * np.sin(t + 0.7), abs=2e-3)
+    # Without adaptation the same run keeps the wrong beta, and the estimate is off.
+    t, o, b = _resonant(4.0, 2.33, 0.0, 60.0)
+    assert b == 2.33
+    assert abs(o.delta - 0.03 * np.sin(t + 0.7)) > 5e-3
+
+
+def test_beta_rate_is_projected_on_its_range():
+    assert beta_rate(2.0, 1.0, 1.0, 10.0, 2.0, 6.0) == 0.0     # at lo, pushing down
+    assert beta_rate(2.0, -1.0, 1.0, 10.0, 2.0, 6.0) == 10.0   # at lo, pushing up
+    assert beta_rate(6.0, -1.0, 1.0, 10.0, 2.0, 6.0) == 0.0    # at hi, pushing up
+    assert beta_rate(3.0, 1.0, 2.0, 10.0, 2.0, 6.0) == -20.0
+
+
+def test_resonant_estimate_used_is_scaled_to_the_amplitude_limit():
+    o = resonant_observer_rhs(0.0, 0.3, 0.4, 0.0, 0.0, 0.0, 9.81, 2.33, 1.0, 1.0, 0.25)
+    assert np.hypot(o.delta, o.rate) == pytest.approx(0.25)
+    assert o.delta / o.rate == pytest.approx(0.75)  # direction (phase) kept
+    assert o.delta_hat_dot == pytest.approx(0.4)    # the observer state itself is not clipped
+
+
+def _design_loop(beta_plant, beta_obs, w, w0=1.0):
+    """Design model (cascade of the plant's beta) closed by u = -K_s (x - Pi w) + Gamma w with
+    the resonant observer's estimate (beta_obs in q): state matrix and delta input."""
+    cfg = load_config(packaged_config('default.yaml'))
+    nom = cfg.plant.vehicle
+    lqr = cfg.reference_model.lqr
+    from dataclasses import replace
+    plant = replace(nom, I_M=beta_plant * nom.M * nom.L - nom.M * nom.L ** 2)
+    cas = forward_cascade(plant, tilt_reference_model(lqr))
+    reg = disturbance_regulator(nom, lqr, w0)
+    Ks = np.asarray(cfg.trajectory_generator.agict.K_s)
+    l1, l2, l3 = resonant_gains(w, w0)
+    A = np.zeros((9, 9))
+    u = np.zeros(9)
+    u[:6] = -Ks
+    u[7:9] = Ks @ reg.Pi + reg.Gamma
+    A[:6, :6] = cas.A
+    A[:6] += np.outer(cas.B[:, 0], u)
+    Cq = np.zeros(9)
+    Cq[1], Cq[5] = 1.0, beta_obs  # q measured with beta_obs: e_v + beta_obs alpha_dot
+    Cq[6] = -1.0
+    A[6, 4] += nom.g
+    A[6, 7] += 1.0
+    A[6] += l1 * Cq
+    A[7, 8] += 1.0
+    A[7] += l2 * Cq
+    A[8, 7] -= w0 ** 2
+    A[8] += l3 * Cq
+    Bd = np.zeros(9)
+    Bd[1] = 1.0
+    return A, Bd
+
+
+def test_regulator_equations_hold_and_reject_the_sinusoid_exactly_at_w0():
+    cfg = load_config(packaged_config('default.yaml'))
+    lqr = cfg.reference_model.lqr
+    reg = disturbance_regulator(cfg.plant.vehicle, lqr, 1.0)
+    cas = forward_cascade(cfg.plant.vehicle, tilt_reference_model(lqr))
+    S = np.array([[0.0, 1.0], [-1.0, 0.0]])
+    E = np.zeros((6, 2))
+    E[1, 0] = 1.0
+    assert np.allclose(reg.Pi @ S, cas.A @ reg.Pi + cas.B @ reg.Gamma[None, :] + E, atol=1e-12)
+    assert np.allclose(reg.Pi[1], 0.0, atol=1e-12)
+    # The configured numbers are the design's.
+    ag = cfg.trajectory_generator.agict
+    assert np.allclose(ag.dob_state_gain, reg.Pi.ravel(), atol=1e-6)
+    assert np.allclose(ag.dob_input_gain, reg.Gamma, atol=1e-6)
+    # Internal model: |e_v / delta| at w0 is zero (to rounding, against ~1.2 without the
+    # observer) whatever the plant's beta, with the observer on the design's beta; at 2 rad/s
+    # it is not (the notch is at w0 only).
+    for beta in (1.44, 7.0 / 3.0, 5.0):
+        A, Bd = _design_loop(beta, 7.0 / 3.0, 1.0)
+        assert np.max(np.linalg.eigvals(A).real) < 0.0
+        assert abs(np.linalg.solve(1j * np.eye(9) - A, Bd)[1]) < 1e-12
+        assert abs(np.linalg.solve(2j * np.eye(9) - A, Bd)[1]) > 0.1
+
+
+def _worst_with_beta_hat(beta_hat):
+    return _worst([f'trajectory_generator.agict.dob_length={beta_hat!r}'])
+
+
+def test_every_beta_estimate_of_the_projection_range_keeps_every_corner_stable():
+    # The linearised real loop (beta_hat frozen, as Theta_hat is) is stable on the 16 corners
+    # and the nominal plant at both ends of dob_beta_range; below it (2.0 m) the beta = 5 m
+    # corners are not, which is why the range starts at the design's beta.
+    cfg = load_config(packaged_config('default.yaml'))
+    lo, hi = cfg.trajectory_generator.agict.dob_beta_range
+    assert _worst_with_beta_hat(lo) < -0.02
+    assert _worst_with_beta_hat(hi) < -0.09
+    assert _worst_with_beta_hat(2.0) > 0.0

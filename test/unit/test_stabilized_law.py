@@ -1,6 +1,7 @@
 """The stabilised tilt-reference law of :mod:`wip_control.core.honn` (README "Beyond the
 paper")."""
 
+from dataclasses import replace
 import math
 
 import numpy as np
@@ -14,7 +15,9 @@ REST = DesiredForward(0.0, 0.0, 0.0)
 
 @pytest.fixture(scope='module')
 def params():
-    return load_config(packaged_config('default.yaml')).trajectory_generator.agict
+    # The law without the disturbance estimate (its own tests: test_disturbance_observer.py).
+    agict = load_config(packaged_config('default.yaml')).trajectory_generator.agict
+    return replace(agict, dob_bandwidth=0.0)
 
 
 def _state(p, tilt_d=0.0, rate_d=0.0, x_r=0.0, v_r=0.0, a_r=0.0, W=None):

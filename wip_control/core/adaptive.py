@@ -51,6 +51,8 @@ from wip_sim.fields import check_fields, param
 
 SWITCHING = ('sign', 'tanh', 'sat')
 GAIN_JUMP = ('continuous', 'jump')
+#: ``|q| |xi_dot|`` term of the regressor: the absolute ``xi`` (eq 53) or the error ``e``.
+REGRESSOR_POSITION = ('absolute', 'error')
 
 
 @dataclass(frozen=True)
@@ -83,6 +85,13 @@ class AdaptiveParams:
         Where the reference-model gains jump (LQR window restart): ``'continuous'`` shifts
         ``eta_l`` so that ``z(t+) = z(t-)`` (the paper's Lyapunov argument needs a continuous
         ``z``); ``'jump'`` keeps ``eta_l`` and lets ``z`` jump by ``dLambda e`` (old behaviour).
+    regressor_position : str
+        ``'absolute'``: ``|xi| |xi_dot|`` as eq 53 prints it; ``'error'``: ``|e| |xi_dot|``, which
+        does not grow with the heading of a vehicle that keeps turning.
+    bumpless_start : bool
+        At the first step set ``eta_l(0) = -(e_dot(0) + Lambda(0) e(0))`` so that ``z(0) = 0``:
+        no reaching phase at ``K`` when the vehicle's rates differ from the desired ones
+        (False: ``eta_l(0) = 0`` as the paper).
     """
 
     K: tuple[float, float] = param((40.0, 50.0), unit='N*m', length=2, lo=0.0, lo_open=True)
@@ -97,6 +106,8 @@ class AdaptiveParams:
     theta_leakage: float = param(0.0, unit='1/s', lo=0.0)
     theta_max: float = param(math.inf, unit='1', lo=0.0, lo_open=True, inf='off')
     z_at_gain_jump: str = param('continuous', unit='', choices=GAIN_JUMP)
+    regressor_position: str = param('absolute', unit='', choices=REGRESSOR_POSITION)
+    bumpless_start: bool = param(False, unit='')
 
     def __post_init__(self) -> None:
         check_fields(self, 'adaptive')
@@ -223,7 +234,10 @@ def control_law(state: np.ndarray, xi: np.ndarray, xi_dot: np.ndarray, ref: Refe
     n_xi_dot = math.hypot(xd0, xd1)
     phi0 = math.hypot(xr_dd0, xr_dd1)
     phi1 = n_xi_dot * math.hypot(xr_d0, xr_d1)
-    phi2 = math.hypot(x0, x1) * n_xi_dot
+    # eq 53 uses |xi|: the absolute yaw grows without bound on a vehicle that keeps turning;
+    # 'error' uses |e| (yaw-invariant: the same law after any heading).
+    phi2 = (math.hypot(e0, e1) if p.regressor_position == 'error'
+            else math.hypot(x0, x1)) * n_xi_dot
     phi3 = 1.0
     sig0 = switch(z0, p.switching, p.boundary_width)
     sig1 = switch(z1, p.switching, p.boundary_width)
@@ -282,6 +296,12 @@ class AdaptiveController:
             self.state = self.state + dt * self._dot_prev
             if math.isfinite(self.params.theta_max):
                 self.state[THETA] = np.minimum(self.state[THETA], self.params.theta_max)
+        if self._t_prev is None and self.params.bumpless_start:
+            L = lambda_of(ref, self.params.gamma_z)
+            e0, e1 = float(xi[0]) - float(ref.xi_d[0]), float(xi[1]) - float(ref.xi_d[1])
+            ed0 = float(xi_dot[0]) - float(ref.xi_d_dot[0])
+            ed1 = float(xi_dot[1]) - float(ref.xi_d_dot[1])
+            self.state[ETA_L] = (-(ed0 + L[0] * e0 + L[1] * e1), -(ed1 + L[2] * e0 + L[3] * e1))
         if self.params.z_at_gain_jump == 'continuous':
             lam = lambda_of(ref, self.params.gamma_z)
             prev = self._lambda_prev

@@ -134,7 +134,8 @@ KNOWN_FIELDS: dict[type, frozenset[str]] = {
                             'honn_error_weights', 'x_err_limit', 'accel_to_tilt',
                             'tilt_limit_bandwidth', 'flat_length', 'ref_jerk_limit',
                             'ref_accel_limit', 'ref_gains', 'dob_bandwidth', 'dob_limit',
-                            'dob_length'}),
+                            'dob_length', 'dob_frequency', 'dob_state_gain', 'dob_input_gain',
+                            'dob_beta_gain', 'dob_beta_range'}),
     ShapingParams: frozenset({'enabled', 'time_constant', 'accel_limit', 'yaw_accel_limit',
                               'stale_accel', 'yaw0'}),
     CommandLimits: frozenset({'v_max', 'omega_max', 'accel_max', 'yaw_accel_max'}),
@@ -145,7 +146,8 @@ KNOWN_FIELDS: dict[type, frozenset[str]] = {
     AdaptiveConfig: frozenset({'adaptive', 'geometry', 'safety', 'plausibility'}),
     AdaptiveParams: frozenset({'K', 'gamma_theta', 'theta0', 'gamma_z', 'switching',
                                'boundary_width', 'theta_deadzone', 'theta_leakage',
-                               'theta_max', 'z_at_gain_jump'}),
+                               'theta_max', 'z_at_gain_jump', 'regressor_position',
+                               'bumpless_start'}),
     SafetyParams: frozenset({'torque_limit', 'tilt_limit', 'state_timeout'}),
     BaselineConfig: frozenset({'baseline', 'geometry', 'safety', 'plausibility'}),
     BaselineParams: frozenset({'k11', 'k12', 'k31', 'k32', 'model_error', 'model',
@@ -218,19 +220,25 @@ AGICT_P = ('stabilized', 'jerk_limited', 'neurons', 'factor', 'k1', 'k2', 'gamma
            'pw2_0', 'pw2_1', 'honn_limit', 'tilt_limit', 'tilt_acc_limit', 'x_err_limit',
            'accel_to_tilt', 'tilt_limit_bandwidth', 'flat_length', 'ref_jerk_limit',
            'ref_accel_limit', 'ref_gain_0', 'ref_gain_1', 'max_order', 'honn_errors',
-           'observer', 'dob_g', 'dob_beta', 'dob_bandwidth', 'dob_limit')
+           'observer', 'dob_g', 'dob_beta', 'dob_bandwidth', 'dob_limit', 'resonant',
+           'dob_frequency', 'dob_beta_gain', 'dob_beta_lo', 'dob_beta_hi',
+           *(f'pi_{i}' for i in range(12)), 'gamma_0', 'gamma_1')
 (A_STAB, A_JERK, A_L, A_FACTOR, A_K1, A_K2, A_GAMMA_W, A_SIGMA, A_PW0, A_PW1, A_HONN_LIMIT,
  A_TILT_LIMIT, A_TILT_ACC_LIMIT, A_X_ERR_LIMIT, A_KAT, A_BW, A_BETA, A_JMAX, A_REF_ACCEL,
  A_RG0, A_RG1, A_MAX_ORDER, A_HONN_ERRORS, A_OBS, A_DOB_G, A_DOB_BETA, A_DOB_BW,
- A_DOB_LIMIT) = range(len(AGICT_P))
+ A_DOB_LIMIT, A_RES, A_DOB_W0, A_DOB_BGAIN, A_DOB_BLO, A_DOB_BHI) = range(
+    len(AGICT_P) - 14)
+A_PI = AGICT_P.index('pi_0')        # Pi row-major: pi_{2 r + c}
+A_GAMMA = AGICT_P.index('gamma_0')
 # agict vectors (6 each): input_scale, K_s, honn_error_weights -> one (3, 6) array.
 LQR_P = ('mode', 'after_tf', 't0', 'tf', 'horizon', 'h', 'n', 'm00', 'm01', 'm10', 'm11')
 (L_MODE, L_AFTER, L_T0, L_TF, L_HORIZON, L_H, L_N, L_M00, L_M01, L_M10, L_M11) = range(
     len(LQR_P))
 ADAPTIVE = ('K0', 'K1', 'gt0', 'gt1', 'gt2', 'gt3', 'th0_0', 'th0_1', 'th0_2', 'th0_3', 'gz0',
-            'gz1', 'switching', 'eps', 'deadzone', 'leakage', 'theta_max', 'z_continuous')
+            'gz1', 'switching', 'eps', 'deadzone', 'leakage', 'theta_max', 'z_continuous',
+            'regressor_error', 'bumpless')
 (C_K0, C_K1, C_GT0, C_GT1, C_GT2, C_GT3, C_TH0, C_TH1, C_TH2, C_TH3, C_GZ0, C_GZ1, C_SW,
- C_EPS, C_DEADZONE, C_LEAK, C_THMAX, C_ZCONT) = range(len(ADAPTIVE))
+ C_EPS, C_DEADZONE, C_LEAK, C_THMAX, C_ZCONT, C_REG_ERROR, C_BUMPLESS) = range(len(ADAPTIVE))
 BASELINE = ('k11', 'k12', 'k31', 'k32', 'compensate', 'd11_0', 'd22', 'ML', 'ML2', 'd33',
             'MgL')
 (B_K11, B_K12, B_K31, B_K32, B_COMP, B_D11_0, B_D22, B_ML, B_ML2, B_D33, B_MGL) = range(
@@ -290,7 +298,8 @@ def _pack_agict(p: AGICTParams, agict: AGICT) -> tuple[np.ndarray, np.ndarray]:
         p.ref_accel_limit, p.ref_gains[0], p.ref_gains[1], float(agict.basis.max_order),
         1.0 if p.honn_inputs == 'errors' else 0.0, 1.0 if p.observer else 0.0,
         1.0 / p.accel_to_tilt if p.observer else 0.0, p.observer_length, p.dob_bandwidth,
-        p.dob_limit])
+        p.dob_limit, 1.0 if p.resonant else 0.0, p.dob_frequency, p.dob_beta_gain,
+        *p.dob_beta_range, *p.dob_state_gain, *p.dob_input_gain])
     vectors = np.array([agict.basis.input_scale, agict._Ks, agict._c], dtype=float)
     return scalars, vectors
 
@@ -305,7 +314,9 @@ def _pack_traj(c: TrajectoryConfig) -> np.ndarray:
 def _pack_adaptive(a: AdaptiveParams) -> np.ndarray:
     return np.array([*a.K, *a.gamma_theta, *a.theta0, *a.gamma_z, _SWITCH[a.switching],
                      a.boundary_width, a.theta_deadzone, a.theta_leakage, a.theta_max,
-                     1.0 if a.z_at_gain_jump == 'continuous' else 0.0])
+                     1.0 if a.z_at_gain_jump == 'continuous' else 0.0,
+                     1.0 if a.regressor_position == 'error' else 0.0,
+                     1.0 if a.bumpless_start else 0.0])
 
 
 def _pack_baseline(b: BaselineParams) -> tuple[np.ndarray, np.ndarray]:
@@ -564,6 +575,9 @@ def _agict_law(g, x_d, v_d, a_d, s, v, tilt, tilt_rate, ap, av, E, powers, S, zi
         mag = _min(_min(ap[A_RG0] * abs(e), math.sqrt(j_max * abs(e))), ap[A_REF_ACCEL])
         a_t = mag if e > 0.0 else -mag
         j_r = _clamp(ap[A_RG1] * (a_t - a_r), -j_max, j_max)
+    if ap[A_RES] != 0.0:  # AGICT._regulated
+        return _agict_regulated(tilt_d, tilt_rate_d, x_r, v_r, v, s, tilt, tilt_rate, n, ap,
+                                av, S, g, g_dot, honn, a_r, j_r, w_norm)
     # the forward-disturbance observer (disturbance_observer.observer_rhs)
     obs = ap[A_OBS] != 0.0
     q_hat_dot, delta_hat_dot = 0.0, 0.0
@@ -615,6 +629,73 @@ def _agict_law(g, x_d, v_d, a_d, s, v, tilt, tilt_rate, ap, av, E, powers, S, zi
     if obs:
         g_dot[io] = q_hat_dot
         g_dot[io + 1] = delta_hat_dot
+    return tilt_d, tilt_rate_d, acc, x_r, v_r, w_norm, honn, linear
+
+
+@_jit
+def _agict_regulated(tilt_d, tilt_rate_d, x_r, v_r, v, s, tilt, tilt_rate, n, ap, av, S, g,
+                     g_dot, honn, a_r, j_r, w_norm):  # type: ignore[no-untyped-def]
+    """``AGICT._regulated``: the resonant observer, the beta estimate and the regulator."""
+    io = 4 + n + (1 if ap[A_JERK] != 0.0 else 0)
+    q_hat, d_hat, r_hat, beta_hat = g[io], g[io + 1], g[io + 2], g[io + 3]
+    x1f, x2f, x3f = g[io + 4], g[io + 5], g[io + 6]
+    w, w0, lim_o = ap[A_DOB_BW], ap[A_DOB_W0], ap[A_DOB_LIMIT]
+    # resonant_observer_rhs
+    l1, l2, l3 = 3.0 * w, 3.0 * w * w - w0 * w0, w ** 3 - 3.0 * w * w0 * w0
+    innovation = v + beta_hat * tilt_rate - q_hat
+    amplitude = math.sqrt(d_hat * d_hat + (r_hat / w0) ** 2)
+    kk = lim_o / amplitude if amplitude > lim_o else 1.0
+    q_hat_dot = ap[A_DOB_G] * tilt + d_hat + l1 * innovation
+    d_hat_dot = r_hat + l2 * innovation
+    r_hat_dot = -w0 * w0 * d_hat + l3 * innovation
+    d_o, r_o = kk * d_hat, kk * r_hat
+    # regressor_rhs
+    x3f_dot = -w ** 3 * x1f - 3.0 * w * w * x2f - 3.0 * w * x3f + tilt_rate
+    phi = tilt_rate - w ** 3 * x1f + (w0 * w0 - 3.0 * w * w) * x2f - 3.0 * w * x3f
+    # beta_rate
+    b_dot = -ap[A_DOB_BGAIN] * innovation * phi
+    if (beta_hat <= ap[A_DOB_BLO] and b_dot < 0.0) or (beta_hat >= ap[A_DOB_BHI] and b_dot > 0.0):
+        b_dot = 0.0
+    # stabilized_state(a_r, j_r, beta_hat), then x_s - Pi w
+    alpha_r = ap[A_KAT] * a_r
+    alpha_r_dot = ap[A_KAT] * j_r
+    xl = ap[A_X_ERR_LIMIT]
+    pi = A_PI
+    x0 = _clamp(s - x_r + beta_hat * alpha_r, -xl, xl) - ap[pi] * d_o - ap[pi + 1] * r_o
+    x1 = v - v_r + beta_hat * alpha_r_dot - ap[pi + 2] * d_o - ap[pi + 3] * r_o
+    x2 = tilt_d - alpha_r - ap[pi + 4] * d_o - ap[pi + 5] * r_o
+    x3 = tilt_rate_d - alpha_r_dot - ap[pi + 6] * d_o - ap[pi + 7] * r_o
+    x4 = tilt - alpha_r - ap[pi + 8] * d_o - ap[pi + 9] * r_o
+    x5 = tilt_rate - alpha_r_dot - ap[pi + 10] * d_o - ap[pi + 11] * r_o
+    Ks, c = av[1], av[2]
+    linear = -(Ks[0] * x0 + Ks[1] * x1 + Ks[2] * x2 + Ks[3] * x3 + Ks[4] * x4 + Ks[5] * x5) \
+        + ap[A_GAMMA] * d_o + ap[A_GAMMA + 1] * r_o
+    acc = linear + honn
+    acc = _clamp(acc, -ap[A_TILT_ACC_LIMIT], ap[A_TILT_ACC_LIMIT])
+    lim = ap[A_TILT_LIMIT]
+    if math.isfinite(lim):
+        wl = ap[A_BW]
+        damping = 2.0 * wl * tilt_rate_d
+        upper = -wl * wl * (tilt_d - lim) - damping
+        lower = -wl * wl * (tilt_d + lim) - damping
+        acc = _clamp(acc, lower, upper)
+    cx = c[0] * x0 + c[1] * x1 + c[2] * x2 + c[3] * x3 + c[4] * x4 + c[5] * x5
+    gamma_w, sigma = ap[A_GAMMA_W], ap[A_SIGMA]
+    for i in range(n):
+        g_dot[4 + i] = gamma_w * (S[i] * cx - sigma * g[4 + i])
+    g_dot[0] = tilt_rate_d
+    g_dot[1] = acc
+    g_dot[2] = v_r
+    g_dot[3] = a_r
+    if ap[A_JERK] != 0.0:
+        g_dot[4 + n] = j_r
+    g_dot[io] = q_hat_dot
+    g_dot[io + 1] = d_hat_dot
+    g_dot[io + 2] = r_hat_dot
+    g_dot[io + 3] = b_dot
+    g_dot[io + 4] = x2f
+    g_dot[io + 5] = x3f
+    g_dot[io + 6] = x3f_dot
     return tilt_d, tilt_rate_d, acc, x_r, v_r, w_norm, honn, linear
 
 
@@ -739,7 +820,7 @@ def _adaptive_law(c, x0, x1, xd0, xd1, r0, r1, rd0, rd1, rdd0, rdd1, gv, eta0, e
     n_xi_dot = math.hypot(xd0, xd1)
     phi0 = math.hypot(xr_dd0, xr_dd1)
     phi1 = n_xi_dot * math.hypot(xr_d0, xr_d1)
-    phi2 = math.hypot(x0, x1) * n_xi_dot
+    phi2 = (math.hypot(e0, e1) if cp[C_REG_ERROR] != 0.0 else math.hypot(x0, x1)) * n_xi_dot
     phi3 = 1.0
     mode, eps = cp[C_SW], cp[C_EPS]
     sig0 = _switch(z0, mode, eps)
@@ -825,7 +906,7 @@ def _run_plant(times, cmds, vp, dp, simp, x0, tp, ap, av, E, W0, lp, tables, cp,
     sh = np.zeros(4)
     sh_dot = np.zeros(4)
     n_jerk = 1 if ap[A_JERK] != 0.0 else 0
-    gsize = 4 + n + n_jerk + (2 if ap[A_OBS] != 0.0 else 0)
+    gsize = 4 + n + n_jerk + (2 if ap[A_OBS] != 0.0 else 0) + (5 if ap[A_RES] != 0.0 else 0)
     g = np.zeros(gsize)
     g_dot = np.zeros(gsize)
     powers = np.ones((int(ap[A_MAX_ORDER]) + 1, 6))
@@ -840,6 +921,7 @@ def _run_plant(times, cmds, vp, dp, simp, x0, tp, ap, av, E, W0, lp, tables, cp,
     lam = np.zeros(8)
     lam_prev = np.zeros(8)
     have_lam_prev = False
+    first_c = True
     for i in range(4):
         c[i] = cp[C_TH0 + i]
     R_c, d_c = kp[K_R], kp[K_D]
@@ -882,6 +964,12 @@ def _run_plant(times, cmds, vp, dp, simp, x0, tp, ap, av, E, W0, lp, tables, cp,
             if ap[A_OBS] != 0.0:  # initial_observer_state(body.v, 0.0, beta)
                 g[4 + n + n_jerk] = v_b + ap[A_DOB_BETA] * 0.0
                 g[4 + n + n_jerk + 1] = 0.0
+            if ap[A_RES] != 0.0:  # initial_state: rate_hat, beta_hat, regressor filter
+                g[4 + n + n_jerk + 2] = 0.0
+                g[4 + n + n_jerk + 3] = ap[A_DOB_BETA]
+                g[4 + n + n_jerk + 4] = 0.0
+                g[4 + n + n_jerk + 5] = 0.0
+                g[4 + n + n_jerk + 6] = 0.0
         else:
             dt = t - times[k - 1]
             for i in range(4):
@@ -927,6 +1015,13 @@ def _run_plant(times, cmds, vp, dp, simp, x0, tp, ap, av, E, W0, lp, tables, cp,
                 if math.isfinite(th_max):
                     for i in range(4):
                         c[i] = _min(c[i], th_max)
+            if first_c and cp[C_BUMPLESS] != 0.0:  # AdaptiveController.step: z(0) = 0
+                _lambda_of(gv, lp, cp, lam)
+                e0 = yaw_c - y0
+                e1 = tilt_m - y1
+                c[4] = -((omega_c - yd0) + lam[0] * e0 + lam[1] * e1)
+                c[5] = -((tilt_rate_m - yd1) + lam[2] * e0 + lam[3] * e1)
+            first_c = False
             if z_continuous:  # the gain-jump shift of eta_l (adaptive.shift_eta_l)
                 _lambda_of(gv, lp, cp, lam)
                 if have_lam_prev:

@@ -211,6 +211,43 @@ def ideal_agict_eigenvalues(vehicle: VehicleParams, k1: float, k2: float) -> np.
     return np.linalg.eigvals(A)
 
 
+class DisturbanceRegulator(NamedTuple):
+    """Solution of the regulator equations for a sinusoidal forward disturbance."""
+
+    Pi: np.ndarray      # 6 x 2: steady state of x_s per (delta, delta_dot)
+    Gamma: np.ndarray   # 2: generator input per (delta, delta_dot)
+
+
+def disturbance_regulator(vehicle: VehicleParams, lqr: LQRParams,
+                          frequency: float) -> DisturbanceRegulator:
+    """Regulator equations of the cascade for ``delta = a sin(w0 t + phase)``.
+
+    The disturbance enters the velocity row (``x_s_dot = A x_s + B u + e_v delta``) and is the
+    first component of the exosystem ``w = (delta, delta_dot)``, ``w_dot = S w`` with
+    ``S = [[0, 1], [-w0^2, 0]]``. ``Pi`` and ``Gamma`` solve ``Pi S = A Pi + B Gamma + e_v [1, 0]``
+    with ``e_v^T Pi = 0``: along ``x_s = Pi w, u = Gamma w`` the velocity error is zero. The law
+    ``u = -K_s (x_s - Pi w) + Gamma w`` then rejects the disturbance exactly in the design
+    model for any stabilising ``K_s`` (Francis' equations; solvable since ``+-j w0`` is not a
+    zero of the cascade from ``u`` to ``e_v``).
+    """
+    if not frequency > 0.0:
+        raise ValueError(f'frequency must be > 0, got {frequency!r}')
+    cas = forward_cascade(vehicle, tilt_reference_model(lqr))
+    n = cas.A.shape[0]
+    S = np.array([[0.0, 1.0], [-frequency ** 2, 0.0]])
+    E = np.zeros((n, 2))
+    E[1, 0] = 1.0
+    C = np.zeros((1, n))
+    C[0, 1] = 1.0
+    # Unknowns vec(Pi) (column-major, 2n) and Gamma (2).
+    eye2 = np.eye(2)
+    top = np.hstack([np.kron(S.T, np.eye(n)) - np.kron(eye2, cas.A), -np.kron(eye2, cas.B)])
+    bottom = np.hstack([np.kron(eye2, C), np.zeros((2, 2))])
+    rhs = np.concatenate([E.ravel(order='F'), np.zeros(2)])
+    sol = np.linalg.solve(np.vstack([top, bottom]), rhs)
+    return DisturbanceRegulator(sol[:2 * n].reshape((n, 2), order='F'), sol[2 * n:])
+
+
 # ---------------------------------------------------------------------------------------------
 # The real closed loop, linearised numerically.
 
@@ -254,16 +291,26 @@ def _loop_functions(cfg: StackConfig, controller: str, theta_hat: np.ndarray | N
     l = ap_.neurons
     W = np.zeros(l) if weights is None else np.asarray(weights, dtype=float)
     zero_desired = DesiredForward(0.0, 0.0, 0.0)
-    gen = GENERATOR_STATES + ap_.extra_states
+    # The beta estimate of the resonant observer is frozen at its initial value, as Theta_hat
+    # is: a parameter of the linearisation, not a state (at rest it has no excitation).
+    extra = ap_.extra_states
+    j_beta = extra.index('beta_hat') if 'beta_hat' in extra else -1
+    gen = GENERATOR_STATES + tuple(n for n in extra if n != 'beta_hat')
     n_g = len(gen)
     i_g = len(PLANT_STATES)
     i_c = i_g + n_g
 
     def generator(X: np.ndarray):
         _, s, tilt, _, v, tilt_rate = X[:6]
-        state = np.concatenate([X[i_g:i_g + 4], W, X[i_g + 4:i_c]])
+        rest = X[i_g + 4:i_c]
+        if j_beta >= 0:
+            rest = np.concatenate([rest[:j_beta], [ap_.observer_length], rest[j_beta:]])
+        state = np.concatenate([X[i_g:i_g + 4], W, rest])
         g = agict.law(state, zero_desired, s, v, tilt, tilt_rate)
-        return g, np.concatenate([g.state_dot[:4], g.state_dot[4 + l:]])
+        rest_dot = g.state_dot[4 + l:]
+        if j_beta >= 0:
+            rest_dot = np.delete(rest_dot, j_beta)
+        return g, np.concatenate([g.state_dot[:4], rest_dot])
 
     if controller == 'adaptive':
         lqr = LQRReferenceModel(cfg.reference_model.lqr)
@@ -409,6 +456,11 @@ def report(cfg: StackConfig, weights: DesignWeights = DEFAULT_WEIGHTS,
         f'  flat_length: {d.flat_length:.6g}',
         f'cascade eigenvalues (design): {_fmt_eigs(d.eigenvalues, 6)}',
     ]
+    if agict.dob_frequency > 0.0:
+        reg = disturbance_regulator(vehicle, lqr, agict.dob_frequency)
+        lines += [f'  dob_state_gain (w0 = {agict.dob_frequency:g} rad/s): '
+                  f'[{", ".join(f"{v:.6g}" for v in reg.Pi.ravel())}]',
+                  f'  dob_input_gain: [{", ".join(f"{v:.6g}" for v in reg.Gamma)}]']
     configured = np.asarray(cfg.trajectory_generator.agict.K_s)
     lines.append(f'configured K_s: {list(configured)}'
                  + ('  (matches the design)' if np.allclose(configured, d.K_s, rtol=1e-4)

@@ -18,12 +18,39 @@ gain ``w^2`` is an adaptation gain: ``w = 0`` freezes it at 0). The stabilized l
 from the reference acceleration of the flat output, ``alpha_r = (a_r - delta_hat)/g``, so that
 ``g alpha + delta`` follows ``a_r`` (:mod:`wip_control.core.honn`).
 
+**The resonant form** (``agict.dob_frequency = w0 > 0``): the disturbance of Section VI is a
+sinusoid of known frequency and unknown amplitude and phase (``d_alpha = 0.5 sin(t + phase)``),
+so the internal model is an oscillator at ``w0`` instead of a constant::
+
+    q_hat_dot = g alpha + delta_hat + l1 (q - q_hat)
+    delta_hat_dot = rate_hat + l2 (q - q_hat)
+    rate_hat_dot = -w0^2 delta_hat + l3 (q - q_hat)
+
+with the three error poles at ``-w`` (``l1 = 3 w``, ``l2 = 3 w^2 - w0^2``, ``l3 = w^3 - 3 w w0^2``:
+``det(sI - A + L C) = s^3 + l1 s^2 + (w0^2 + l2) s + (l1 w0^2 + l3) = (s + w)^3``). Its
+estimate ``(delta_hat, rate_hat)`` is the state of the exosystem, and the stabilized law cancels
+it by the regulator equations of the cascade
+(:func:`wip_control.core.design.disturbance_regulator`):
+at ``w0`` the rejection is exact whatever the plant's ``beta`` (an internal model), which a
+constant model with a lag cannot give.
+
+**Adapting beta** (``agict.dob_beta_gain > 0``, resonant form only). With a wrong ``beta_hat``
+the measured ``y = v + beta_hat alpha_dot`` obeys ``y_dot = g alpha + delta + (beta_hat - beta)
+alpha_ddot``, and the innovation is ``nu = N(s) [delta + (beta_hat - beta) alpha_ddot]`` with
+``N(s) = (s^2 + w0^2)/(s + w)^3``: the internal model notches the disturbance out, and what is
+left is the beta error times the regressor ``phi = s (s^2 + w0^2)/(s + w)^3 alpha_dot`` (a
+proper filter of the measured tilt rate, :func:`regressor_rhs`). The gradient law
+``beta_hat_dot = -gamma_beta nu phi`` with projection on ``[beta_min, beta_max]`` then moves
+``beta_hat`` to the plant's ``beta`` whenever the tilt moves at other frequencies than ``w0``
+(every velocity step); the ripple at ``w0`` does not bias it.
+
 Symbols: ``v`` forward velocity (m/s), ``alpha`` tilt (rad), ``g`` (m/s^2), ``beta`` (m),
 ``delta`` (m/s^2), ``w`` observer bandwidth (rad/s).
 """
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 
@@ -56,6 +83,65 @@ def observer_rhs(q_hat: float, delta_hat: float, v: float, tilt: float, tilt_rat
     d = min(max(delta_hat, -limit), limit)  # only the estimate used is clipped (no windup)
     return ObserverOutput(g * tilt + delta_hat + 2.0 * bandwidth * innovation,
                           bandwidth * bandwidth * innovation, d)
+
+
+class ResonantOutput(NamedTuple):
+    """Resonant-observer derivatives and the (clipped) exosystem estimate used at one instant."""
+
+    q_hat_dot: float      # m/s^2
+    delta_hat_dot: float  # m/s^3
+    rate_hat_dot: float   # m/s^4
+    delta: float          # delta_hat, scaled so that its amplitude is at most the limit, m/s^2
+    rate: float           # rate_hat, scaled by the same factor, m/s^3
+    innovation: float     # q - q_hat, m/s
+
+
+def resonant_gains(bandwidth: float, frequency: float) -> tuple[float, float, float]:
+    """``(l1, l2, l3)``: the three error poles of the resonant observer at ``-bandwidth``."""
+    w, w0 = bandwidth, frequency
+    return 3.0 * w, 3.0 * w * w - w0 * w0, w ** 3 - 3.0 * w * w0 * w0
+
+
+def resonant_observer_rhs(q_hat: float, delta_hat: float, rate_hat: float, v: float,
+                          tilt: float, tilt_rate: float, g: float, beta: float,
+                          bandwidth: float, frequency: float, limit: float) -> ResonantOutput:
+    """Right-hand side of the resonant observer (module docstring) and the estimate used.
+
+    Parameters as :func:`observer_rhs`, plus ``rate_hat`` (the estimate of ``delta_dot``,
+    m/s^3) and ``frequency`` (``w0``, rad/s, > 0). The estimate used is scaled down as a whole
+    when its amplitude ``sqrt(delta_hat^2 + (rate_hat/w0)^2)`` exceeds ``limit`` (the observer
+    state itself is not clipped: no windup).
+    """
+    l1, l2, l3 = resonant_gains(bandwidth, frequency)
+    innovation = v + beta * tilt_rate - q_hat
+    amplitude = math.sqrt(delta_hat * delta_hat + (rate_hat / frequency) ** 2)
+    k = limit / amplitude if amplitude > limit else 1.0
+    return ResonantOutput(g * tilt + delta_hat + l1 * innovation,
+                          rate_hat + l2 * innovation,
+                          -frequency * frequency * delta_hat + l3 * innovation,
+                          k * delta_hat, k * rate_hat, innovation)
+
+
+def regressor_rhs(x1: float, x2: float, x3: float, tilt_rate: float, bandwidth: float,
+                  frequency: float) -> tuple[float, float, float, float]:
+    """The beta regressor ``phi = s (s^2 + w0^2)/(s + w)^3 alpha_dot`` (module docstring).
+
+    Controllable canonical form of ``1 + (-3 w s^2 + (w0^2 - 3 w^2) s - w^3)/(s + w)^3``;
+    returns ``(x1_dot, x2_dot, x3_dot, phi)`` (``phi`` in rad/s).
+    """
+    w, w0 = bandwidth, frequency
+    x3_dot = -w ** 3 * x1 - 3.0 * w * w * x2 - 3.0 * w * x3 + tilt_rate
+    phi = tilt_rate - w ** 3 * x1 + (w0 * w0 - 3.0 * w * w) * x2 - 3.0 * w * x3
+    return x2, x3, x3_dot, phi
+
+
+def beta_rate(beta_hat: float, innovation: float, phi: float, gain: float, lo: float,
+              hi: float) -> float:
+    """``beta_hat_dot = -gain nu phi``, projected so that ``beta_hat`` stays in ``[lo, hi]``."""
+    rate = -gain * innovation * phi
+    if (beta_hat <= lo and rate < 0.0) or (beta_hat >= hi and rate > 0.0):
+        return 0.0
+    return rate
 
 
 def initial_observer_state(v0: float, tilt_rate0: float, beta: float) -> tuple[float, float]:

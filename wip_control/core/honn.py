@@ -79,7 +79,13 @@ from typing import NamedTuple
 import numpy as np
 from scipy.linalg import solve_continuous_lyapunov
 
-from wip_control.core.disturbance_observer import initial_observer_state, observer_rhs
+from wip_control.core.disturbance_observer import (
+    beta_rate,
+    initial_observer_state,
+    observer_rhs,
+    regressor_rhs,
+    resonant_observer_rhs,
+)
 from wip_sim.fields import check_fields, param
 
 
@@ -213,6 +219,21 @@ class AGICTParams:
         Bound on the disturbance estimate the stabilized law uses, m/s^2.
     dob_length : float
         ``beta`` of the observer's model ``q = v + beta alpha_dot``, m (0: ``flat_length``).
+    dob_frequency : float
+        ``w0`` of the resonant observer, rad/s (0: the constant-``delta`` model; > 0: an
+        oscillator at ``w0``, three states, cancelled through the regulator gains below).
+    dob_state_gain : 12 floats
+        ``Pi`` (6 x 2, row-major) of the regulator equations: the steady state of ``x_s`` that
+        rejects ``(delta, delta_dot)`` exactly (units of ``x_s`` per m/s^2 and per m/s^3).
+    dob_beta_gain : float
+        ``gamma_beta`` of the beta estimate of the resonant observer (0: ``beta`` fixed at
+        ``dob_length``; :mod:`wip_control.core.disturbance_observer`), 1/(rad^2 s).
+    dob_beta_range : 2 floats
+        Projection bounds of the beta estimate, m.
+    dob_input_gain : 2 floats
+        ``Gamma`` of the regulator equations: the generator input that does it, rad/s^2 per
+        m/s^2 and per m/s^3. The law is ``v = -K_s (x_s - Pi w) + Gamma w`` with the estimate
+        ``w = (delta_hat, rate_hat)`` (:func:`wip_control.core.design.disturbance_regulator`).
     """
 
     neurons: int = param(65, unit='1', lo=1, hi=100000)
@@ -246,16 +267,33 @@ class AGICTParams:
     dob_bandwidth: float = param(0.0, unit='rad/s', lo=0.0)
     dob_limit: float = param(0.5, unit='m/s^2', lo=0.0, lo_open=True)
     dob_length: float = param(0.0, unit='m', lo=0.0)
+    dob_frequency: float = param(0.0, unit='rad/s', lo=0.0)
+    dob_state_gain: tuple[float, ...] = param((0.0,) * 12, unit='x_s units per m/s^2, m/s^3',
+                                              length=12)
+    dob_input_gain: tuple[float, float] = param((0.0, 0.0), unit='rad/s^2 per m/s^2, m/s^3',
+                                                length=2)
+    dob_beta_gain: float = param(0.0, unit='1/(rad^2 s)', lo=0.0)
+    dob_beta_range: tuple[float, float] = param((1.0, 6.0), unit='m', length=2, lo=0.0,
+                                                lo_open=True)
 
     def __post_init__(self) -> None:
         check_fields(self, 'agict')
         if self.observer and self.accel_to_tilt <= 0.0:
             raise ValueError('agict.dob_bandwidth > 0 needs agict.accel_to_tilt > 0 (1/g)')
+        if self.resonant and not any(self.dob_state_gain + self.dob_input_gain):
+            raise ValueError('agict.dob_frequency > 0 needs the regulator gains '
+                             'agict.dob_state_gain and dob_input_gain (python -m '
+                             'wip_control.core.design prints them)')
 
     @property
     def observer(self) -> bool:
         """The stabilized law with the forward-disturbance estimate (two more states)."""
         return self.law == 'stabilized' and self.dob_bandwidth > 0.0
+
+    @property
+    def resonant(self) -> bool:
+        """The observer with the oscillator model at ``dob_frequency`` (three states)."""
+        return self.observer and self.dob_frequency > 0.0
 
     @property
     def observer_length(self) -> float:
@@ -266,7 +304,9 @@ class AGICTParams:
     def extra_states(self) -> tuple[str, ...]:
         """Names of the generator states after the weights."""
         return ((('a_r',) if self.jerk_limited else ())
-                + (('q_hat', 'delta_hat') if self.observer else ()))
+                + (('q_hat', 'delta_hat') if self.observer else ())
+                + (('delta_rate_hat', 'beta_hat', 'phi_1', 'phi_2', 'phi_3')
+                   if self.resonant else ()))
 
     @property
     def jerk_limited(self) -> bool:
@@ -318,6 +358,8 @@ def initial_state(p: AGICTParams, s0: float, v0: float, tilt0: float = 0.0,
     extra = [0.0] if p.jerk_limited else []
     if p.observer:
         extra += list(initial_observer_state(v0, tilt_rate0, p.observer_length))
+    if p.resonant:
+        extra += [0.0, p.observer_length, 0.0, 0.0, 0.0]
     return np.concatenate([[tilt0, tilt_rate0, s0, v0], w0, extra])
 
 
@@ -332,6 +374,8 @@ class AGICT:
         self._pw2 = self.P_W[:, 1].copy()  # P_W [0, 1]^T
         self._Ks = np.asarray(params.K_s, dtype=float)
         self._c = np.asarray(params.honn_error_weights, dtype=float)
+        self._Pi = np.asarray(params.dob_state_gain, dtype=float).reshape(6, 2)
+        self._Gamma = np.asarray(params.dob_input_gain, dtype=float)
         self.state: np.ndarray | None = None
         self._t_prev: float | None = None
         self._dot_prev: np.ndarray | None = None
@@ -406,12 +450,14 @@ class AGICT:
         return a_r, j_r
 
     def stabilized_state(self, state: np.ndarray, a_r: float, j_r: float, s: float, v: float,
-                         tilt: float, tilt_rate: float) -> np.ndarray:
-        """``x_s`` of the stabilized law (module docstring; order :data:`STABILIZED_STATE`)."""
+                         tilt: float, tilt_rate: float, beta: float | None = None) -> np.ndarray:
+        """``x_s`` of the stabilized law (module docstring; order :data:`STABILIZED_STATE`);
+        ``beta`` of the flat output: ``flat_length`` unless given (the estimate)."""
         p = self.params
         alpha_r = p.accel_to_tilt * a_r
         alpha_r_dot = p.accel_to_tilt * j_r
-        beta = p.flat_length
+        if beta is None:
+            beta = p.flat_length
         e_s = min(max(s - state[X_R] + beta * alpha_r, -p.x_err_limit), p.x_err_limit)
         return np.array([e_s, v - state[V_R] + beta * alpha_r_dot, state[TILT_D] - alpha_r,
                          state[TILT_RATE_D] - alpha_r_dot, tilt - alpha_r,
@@ -427,6 +473,8 @@ class AGICT:
         honn = min(max(float(W @ S), -p.honn_limit), p.honn_limit)
         a_r, j_r = self.forward_reference(state, desired)
         obs_dot: list[float] = []
+        if p.resonant:
+            return self._regulated(state, desired, s, v, tilt, tilt_rate, W, S, honn, a_r, j_r)
         if p.observer:
             i = W_START + p.neurons + (1 if p.jerk_limited else 0)
             o = observer_rhs(float(state[i]), float(state[i + 1]), v, tilt, tilt_rate,
@@ -450,6 +498,40 @@ class AGICT:
             acc = min(max(acc, lower), upper)
         W_dot = p.gamma_w * (S * float(self._c @ xs) - p.sigma * W)
         extra = ([j_r] if p.jerk_limited else []) + obs_dot
+        state_dot = np.concatenate([[tilt_rate_d, acc, v_r, a_r], W_dot, extra])
+        return AGICTOutput(tilt_d, tilt_rate_d, acc, x_r, v_r, honn, linear,
+                           float(np.linalg.norm(W)), state_dot)
+
+    def _regulated(self, state: np.ndarray, desired: DesiredForward, s: float, v: float,
+                   tilt: float, tilt_rate: float, W: np.ndarray, S: np.ndarray, honn: float,
+                   a_r: float, j_r: float) -> AGICTOutput:
+        """The stabilized law with the resonant observer: ``v = -K_s (x_s - Pi w) + Gamma w``
+        (:class:`AGICTParams` ``dob_*``), then the same limits."""
+        p = self.params
+        tilt_d, tilt_rate_d, x_r, v_r = state[TILT_D], state[TILT_RATE_D], state[X_R], state[V_R]
+        i = W_START + p.neurons + (1 if p.jerk_limited else 0)
+        beta_hat = float(state[i + 3])
+        o = resonant_observer_rhs(float(state[i]), float(state[i + 1]), float(state[i + 2]), v,
+                                  tilt, tilt_rate, 1.0 / p.accel_to_tilt, beta_hat,
+                                  p.dob_bandwidth, p.dob_frequency, p.dob_limit)
+        f1, f2, f3, phi = regressor_rhs(float(state[i + 4]), float(state[i + 5]),
+                                        float(state[i + 6]), tilt_rate, p.dob_bandwidth,
+                                        p.dob_frequency)
+        b_dot = beta_rate(beta_hat, o.innovation, phi, p.dob_beta_gain, *p.dob_beta_range)
+        xs = self.stabilized_state(state, a_r, j_r, s, v, tilt, tilt_rate, beta_hat)
+        xs = xs - self._Pi[:, 0] * o.delta - self._Pi[:, 1] * o.rate
+        linear = -float(self._Ks @ xs) + self._Gamma[0] * o.delta + self._Gamma[1] * o.rate
+        acc = linear + honn
+        acc = min(max(acc, -p.tilt_acc_limit), p.tilt_acc_limit)
+        if math.isfinite(p.tilt_limit):
+            w = p.tilt_limit_bandwidth
+            damping = 2.0 * w * tilt_rate_d
+            upper = -w * w * (tilt_d - p.tilt_limit) - damping
+            lower = -w * w * (tilt_d + p.tilt_limit) - damping
+            acc = min(max(acc, lower), upper)
+        W_dot = p.gamma_w * (S * float(self._c @ xs) - p.sigma * W)
+        extra = ([j_r] if p.jerk_limited else []) + [o.q_hat_dot, o.delta_hat_dot,
+                                                     o.rate_hat_dot, b_dot, f1, f2, f3]
         state_dot = np.concatenate([[tilt_rate_d, acc, v_r, a_r], W_dot, extra])
         return AGICTOutput(tilt_d, tilt_rate_d, acc, x_r, v_r, honn, linear,
                            float(np.linalg.norm(W)), state_dot)
