@@ -575,14 +575,16 @@ def _agict_law(g, x_d, v_d, a_d, s, v, tilt, tilt_rate, ap, av, E, powers, S, zi
         mag = _min(_min(ap[A_RG0] * abs(e), math.sqrt(j_max * abs(e))), ap[A_REF_ACCEL])
         a_t = mag if e > 0.0 else -mag
         j_r = _clamp(ap[A_RG1] * (a_t - a_r), -j_max, j_max)
-    if ap[A_RES] != 0.0:  # AGICT._regulated
-        return _agict_regulated(tilt_d, tilt_rate_d, x_r, v_r, v, s, tilt, tilt_rate, n, ap,
-                                av, S, g, g_dot, honn, a_r, j_r, w_norm)
-    # the forward-disturbance observer (disturbance_observer.observer_rhs)
-    obs = ap[A_OBS] != 0.0
+    res = ap[A_RES] != 0.0
+    obs = ap[A_OBS] != 0.0 and not res
     q_hat_dot, delta_hat_dot = 0.0, 0.0
     io = 0
-    if obs:
+    Ks, c = av[1], av[2]
+    if res:  # AGICT._regulated (writes the derivatives of its states)
+        x0, x1, x2, x3, x4, x5, linear = _agict_regulated(tilt_d, tilt_rate_d, x_r, v_r, v, s,
+                                                          tilt, tilt_rate, n, ap, av, g, g_dot,
+                                                          a_r, j_r)
+    elif obs:  # the forward-disturbance observer (disturbance_observer.observer_rhs)
         io = 4 + n + (1 if ap[A_JERK] != 0.0 else 0)
         q_hat, delta_hat = g[io], g[io + 1]
         bw_o, lim_o = ap[A_DOB_BW], ap[A_DOB_LIMIT]
@@ -595,19 +597,19 @@ def _agict_law(g, x_d, v_d, a_d, s, v, tilt, tilt_rate, ap, av, E, powers, S, zi
         j_t = j_r - (0.0 if clipped else delta_hat_dot)
     else:
         a_t, j_t = a_r, j_r
-    # stabilized_state (on a_t, j_t)
-    alpha_r = ap[A_KAT] * a_t
-    alpha_r_dot = ap[A_KAT] * j_t
-    beta = ap[A_BETA]
-    xl = ap[A_X_ERR_LIMIT]
-    x0 = _clamp(s - x_r + beta * alpha_r, -xl, xl)
-    x1 = v - v_r + beta * alpha_r_dot
-    x2 = tilt_d - alpha_r
-    x3 = tilt_rate_d - alpha_r_dot
-    x4 = tilt - alpha_r
-    x5 = tilt_rate - alpha_r_dot
-    Ks, c = av[1], av[2]
-    linear = -(Ks[0] * x0 + Ks[1] * x1 + Ks[2] * x2 + Ks[3] * x3 + Ks[4] * x4 + Ks[5] * x5)
+    if not res:
+        # stabilized_state (on a_t, j_t)
+        alpha_r = ap[A_KAT] * a_t
+        alpha_r_dot = ap[A_KAT] * j_t
+        beta = ap[A_BETA]
+        xl = ap[A_X_ERR_LIMIT]
+        x0 = _clamp(s - x_r + beta * alpha_r, -xl, xl)
+        x1 = v - v_r + beta * alpha_r_dot
+        x2 = tilt_d - alpha_r
+        x3 = tilt_rate_d - alpha_r_dot
+        x4 = tilt - alpha_r
+        x5 = tilt_rate - alpha_r_dot
+        linear = -(Ks[0] * x0 + Ks[1] * x1 + Ks[2] * x2 + Ks[3] * x3 + Ks[4] * x4 + Ks[5] * x5)
     acc = linear + honn
     acc = _clamp(acc, -ap[A_TILT_ACC_LIMIT], ap[A_TILT_ACC_LIMIT])
     lim = ap[A_TILT_LIMIT]
@@ -633,9 +635,10 @@ def _agict_law(g, x_d, v_d, a_d, s, v, tilt, tilt_rate, ap, av, E, powers, S, zi
 
 
 @_jit
-def _agict_regulated(tilt_d, tilt_rate_d, x_r, v_r, v, s, tilt, tilt_rate, n, ap, av, S, g,
-                     g_dot, honn, a_r, j_r, w_norm):  # type: ignore[no-untyped-def]
-    """``AGICT._regulated``: the resonant observer, the beta estimate and the regulator."""
+def _agict_regulated(tilt_d, tilt_rate_d, x_r, v_r, v, s, tilt, tilt_rate, n, ap, av, g, g_dot,
+                     a_r, j_r):  # type: ignore[no-untyped-def]
+    """``AGICT._regulated``: the resonant observer, the beta estimate and the regulator;
+    writes their derivatives, returns ``x_s - Pi w`` and the linear term."""
     io = 4 + n + (1 if ap[A_JERK] != 0.0 else 0)
     q_hat, d_hat, r_hat, beta_hat = g[io], g[io + 1], g[io + 2], g[io + 3]
     x1f, x2f, x3f = g[io + 4], g[io + 5], g[io + 6]
@@ -645,17 +648,20 @@ def _agict_regulated(tilt_d, tilt_rate_d, x_r, v_r, v, s, tilt, tilt_rate, n, ap
     innovation = v + beta_hat * tilt_rate - q_hat
     amplitude = math.sqrt(d_hat * d_hat + (r_hat / w0) ** 2)
     kk = lim_o / amplitude if amplitude > lim_o else 1.0
-    q_hat_dot = ap[A_DOB_G] * tilt + d_hat + l1 * innovation
-    d_hat_dot = r_hat + l2 * innovation
-    r_hat_dot = -w0 * w0 * d_hat + l3 * innovation
     d_o, r_o = kk * d_hat, kk * r_hat
+    g_dot[io] = ap[A_DOB_G] * tilt + d_hat + l1 * innovation
+    g_dot[io + 1] = r_hat + l2 * innovation
+    g_dot[io + 2] = -w0 * w0 * d_hat + l3 * innovation
     # regressor_rhs
-    x3f_dot = -w ** 3 * x1f - 3.0 * w * w * x2f - 3.0 * w * x3f + tilt_rate
     phi = tilt_rate - w ** 3 * x1f + (w0 * w0 - 3.0 * w * w) * x2f - 3.0 * w * x3f
+    g_dot[io + 4] = x2f
+    g_dot[io + 5] = x3f
+    g_dot[io + 6] = -w ** 3 * x1f - 3.0 * w * w * x2f - 3.0 * w * x3f + tilt_rate
     # beta_rate
     b_dot = -ap[A_DOB_BGAIN] * innovation * phi
     if (beta_hat <= ap[A_DOB_BLO] and b_dot < 0.0) or (beta_hat >= ap[A_DOB_BHI] and b_dot > 0.0):
         b_dot = 0.0
+    g_dot[io + 3] = b_dot
     # stabilized_state(a_r, j_r, beta_hat), then x_s - Pi w
     alpha_r = ap[A_KAT] * a_r
     alpha_r_dot = ap[A_KAT] * j_r
@@ -667,36 +673,10 @@ def _agict_regulated(tilt_d, tilt_rate_d, x_r, v_r, v, s, tilt, tilt_rate, n, ap
     x3 = tilt_rate_d - alpha_r_dot - ap[pi + 6] * d_o - ap[pi + 7] * r_o
     x4 = tilt - alpha_r - ap[pi + 8] * d_o - ap[pi + 9] * r_o
     x5 = tilt_rate - alpha_r_dot - ap[pi + 10] * d_o - ap[pi + 11] * r_o
-    Ks, c = av[1], av[2]
+    Ks = av[1]
     linear = -(Ks[0] * x0 + Ks[1] * x1 + Ks[2] * x2 + Ks[3] * x3 + Ks[4] * x4 + Ks[5] * x5) \
         + ap[A_GAMMA] * d_o + ap[A_GAMMA + 1] * r_o
-    acc = linear + honn
-    acc = _clamp(acc, -ap[A_TILT_ACC_LIMIT], ap[A_TILT_ACC_LIMIT])
-    lim = ap[A_TILT_LIMIT]
-    if math.isfinite(lim):
-        wl = ap[A_BW]
-        damping = 2.0 * wl * tilt_rate_d
-        upper = -wl * wl * (tilt_d - lim) - damping
-        lower = -wl * wl * (tilt_d + lim) - damping
-        acc = _clamp(acc, lower, upper)
-    cx = c[0] * x0 + c[1] * x1 + c[2] * x2 + c[3] * x3 + c[4] * x4 + c[5] * x5
-    gamma_w, sigma = ap[A_GAMMA_W], ap[A_SIGMA]
-    for i in range(n):
-        g_dot[4 + i] = gamma_w * (S[i] * cx - sigma * g[4 + i])
-    g_dot[0] = tilt_rate_d
-    g_dot[1] = acc
-    g_dot[2] = v_r
-    g_dot[3] = a_r
-    if ap[A_JERK] != 0.0:
-        g_dot[4 + n] = j_r
-    g_dot[io] = q_hat_dot
-    g_dot[io + 1] = d_hat_dot
-    g_dot[io + 2] = r_hat_dot
-    g_dot[io + 3] = b_dot
-    g_dot[io + 4] = x2f
-    g_dot[io + 5] = x3f
-    g_dot[io + 6] = x3f_dot
-    return tilt_d, tilt_rate_d, acc, x_r, v_r, w_norm, honn, linear
+    return x0, x1, x2, x3, x4, x5, linear
 
 
 # ---------------------------------------------------------------------------------------------

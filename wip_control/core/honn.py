@@ -474,8 +474,8 @@ class AGICT:
         a_r, j_r = self.forward_reference(state, desired)
         obs_dot: list[float] = []
         if p.resonant:
-            return self._regulated(state, desired, s, v, tilt, tilt_rate, W, S, honn, a_r, j_r)
-        if p.observer:
+            xs, linear, obs_dot = self._regulated(state, s, v, tilt, tilt_rate, a_r, j_r)
+        elif p.observer:
             i = W_START + p.neurons + (1 if p.jerk_limited else 0)
             o = observer_rhs(float(state[i]), float(state[i + 1]), v, tilt, tilt_rate,
                              1.0 / p.accel_to_tilt, p.observer_length, p.dob_bandwidth,
@@ -484,10 +484,11 @@ class AGICT:
             # g alpha + delta follows a_r: the flat-output reference acceleration less delta.
             clipped = abs(float(state[i + 1])) > p.dob_limit
             a_t, j_t = a_r - o.delta, j_r - (0.0 if clipped else o.delta_hat_dot)
+            xs = self.stabilized_state(state, a_t, j_t, s, v, tilt, tilt_rate)
+            linear = -float(self._Ks @ xs)
         else:
-            a_t, j_t = a_r, j_r
-        xs = self.stabilized_state(state, a_t, j_t, s, v, tilt, tilt_rate)
-        linear = -float(self._Ks @ xs)
+            xs = self.stabilized_state(state, a_r, j_r, s, v, tilt, tilt_rate)
+            linear = -float(self._Ks @ xs)
         acc = linear + honn
         acc = min(max(acc, -p.tilt_acc_limit), p.tilt_acc_limit)
         if math.isfinite(p.tilt_limit):
@@ -502,13 +503,12 @@ class AGICT:
         return AGICTOutput(tilt_d, tilt_rate_d, acc, x_r, v_r, honn, linear,
                            float(np.linalg.norm(W)), state_dot)
 
-    def _regulated(self, state: np.ndarray, desired: DesiredForward, s: float, v: float,
-                   tilt: float, tilt_rate: float, W: np.ndarray, S: np.ndarray, honn: float,
-                   a_r: float, j_r: float) -> AGICTOutput:
-        """The stabilized law with the resonant observer: ``v = -K_s (x_s - Pi w) + Gamma w``
-        (:class:`AGICTParams` ``dob_*``), then the same limits."""
+    def _regulated(self, state: np.ndarray, s: float, v: float, tilt: float, tilt_rate: float,
+                   a_r: float, j_r: float) -> tuple[np.ndarray, float, list[float]]:
+        """The resonant observer's part of the stabilized law: ``x_s - Pi w``, the linear term
+        ``-K_s (x_s - Pi w) + Gamma w`` (:class:`AGICTParams` ``dob_*``) and the derivatives of
+        the observer, ``beta_hat`` and the regressor filter."""
         p = self.params
-        tilt_d, tilt_rate_d, x_r, v_r = state[TILT_D], state[TILT_RATE_D], state[X_R], state[V_R]
         i = W_START + p.neurons + (1 if p.jerk_limited else 0)
         beta_hat = float(state[i + 3])
         o = resonant_observer_rhs(float(state[i]), float(state[i + 1]), float(state[i + 2]), v,
@@ -521,20 +521,7 @@ class AGICT:
         xs = self.stabilized_state(state, a_r, j_r, s, v, tilt, tilt_rate, beta_hat)
         xs = xs - self._Pi[:, 0] * o.delta - self._Pi[:, 1] * o.rate
         linear = -float(self._Ks @ xs) + self._Gamma[0] * o.delta + self._Gamma[1] * o.rate
-        acc = linear + honn
-        acc = min(max(acc, -p.tilt_acc_limit), p.tilt_acc_limit)
-        if math.isfinite(p.tilt_limit):
-            w = p.tilt_limit_bandwidth
-            damping = 2.0 * w * tilt_rate_d
-            upper = -w * w * (tilt_d - p.tilt_limit) - damping
-            lower = -w * w * (tilt_d + p.tilt_limit) - damping
-            acc = min(max(acc, lower), upper)
-        W_dot = p.gamma_w * (S * float(self._c @ xs) - p.sigma * W)
-        extra = ([j_r] if p.jerk_limited else []) + [o.q_hat_dot, o.delta_hat_dot,
-                                                     o.rate_hat_dot, b_dot, f1, f2, f3]
-        state_dot = np.concatenate([[tilt_rate_d, acc, v_r, a_r], W_dot, extra])
-        return AGICTOutput(tilt_d, tilt_rate_d, acc, x_r, v_r, honn, linear,
-                           float(np.linalg.norm(W)), state_dot)
+        return xs, linear, [o.q_hat_dot, o.delta_hat_dot, o.rate_hat_dot, b_dot, f1, f2, f3]
 
     def step(self, t: float, desired: DesiredForward, s: float, v: float, tilt: float,
              tilt_rate: float) -> AGICTOutput:
