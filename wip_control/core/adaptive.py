@@ -296,19 +296,21 @@ class AdaptiveController:
             self.state = self.state + dt * self._dot_prev
             if math.isfinite(self.params.theta_max):
                 self.state[THETA] = np.minimum(self.state[THETA], self.params.theta_max)
-        if self._t_prev is None and self.params.bumpless_start:
-            L = lambda_of(ref, self.params.gamma_z)
-            e0, e1 = float(xi[0]) - float(ref.xi_d[0]), float(xi[1]) - float(ref.xi_d[1])
+        bumpless = self._t_prev is None and self.params.bumpless_start
+        continuous = self.params.z_at_gain_jump == 'continuous'
+        if bumpless or continuous:
+            lam = lambda_of(ref, self.params.gamma_z)
+            e = (float(xi[0]) - float(ref.xi_d[0]), float(xi[1]) - float(ref.xi_d[1]))
+        if bumpless:  # eta_l(0) = -(e_dot + Lambda e): z(0) = 0
             ed0 = float(xi_dot[0]) - float(ref.xi_d_dot[0])
             ed1 = float(xi_dot[1]) - float(ref.xi_d_dot[1])
-            self.state[ETA_L] = (-(ed0 + L[0] * e0 + L[1] * e1), -(ed1 + L[2] * e0 + L[3] * e1))
-        if self.params.z_at_gain_jump == 'continuous':
-            lam = lambda_of(ref, self.params.gamma_z)
+            self.state[ETA_L] = (-(ed0 + lam[0] * e[0] + lam[1] * e[1]),
+                                 -(ed1 + lam[2] * e[0] + lam[3] * e[1]))
+        if continuous:
             prev = self._lambda_prev
             if prev is not None:
                 jump = tuple(lam[i] - prev[i] - dt * prev[4 + i] for i in range(4))
                 if any(jump):
-                    e = (float(xi[0]) - float(ref.xi_d[0]), float(xi[1]) - float(ref.xi_d[1]))
                     el = self.state[ETA_L]
                     self.state[ETA_L] = shift_eta_l((float(el[0]), float(el[1])), jump, e)
             self._lambda_prev = lam

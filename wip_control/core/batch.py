@@ -995,15 +995,16 @@ def _run_plant(times, cmds, vp, dp, simp, x0, tp, ap, av, E, W0, lp, tables, cp,
                 if math.isfinite(th_max):
                     for i in range(4):
                         c[i] = _min(c[i], th_max)
-            if first_c and cp[C_BUMPLESS] != 0.0:  # AdaptiveController.step: z(0) = 0
+            bumpless = first_c and cp[C_BUMPLESS] != 0.0
+            first_c = False
+            if bumpless or z_continuous:
                 _lambda_of(gv, lp, cp, lam)
+            if bumpless:  # AdaptiveController.step: z(0) = 0
                 e0 = yaw_c - y0
                 e1 = tilt_m - y1
                 c[4] = -((omega_c - yd0) + lam[0] * e0 + lam[1] * e1)
                 c[5] = -((tilt_rate_m - yd1) + lam[2] * e0 + lam[3] * e1)
-            first_c = False
             if z_continuous:  # the gain-jump shift of eta_l (adaptive.shift_eta_l)
-                _lambda_of(gv, lp, cp, lam)
                 if have_lam_prev:
                     j0 = lam[0] - lam_prev[0] - dt_c * lam_prev[4]
                     j1 = lam[1] - lam_prev[1] - dt_c * lam_prev[5]
