@@ -225,15 +225,15 @@ class AGICTParams:
     dob_state_gain : 12 floats
         ``Pi`` (6 x 2, row-major) of the regulator equations: the steady state of ``x_s`` that
         rejects ``(delta, delta_dot)`` exactly (units of ``x_s`` per m/s^2 and per m/s^3).
+    dob_input_gain : 2 floats
+        ``Gamma`` of the regulator equations: the generator input that does it, rad/s^2 per
+        m/s^2 and per m/s^3. The law is ``v = -K_s (x_s - Pi w) + Gamma w`` with the estimate
+        ``w = (delta_hat, rate_hat)`` (:func:`wip_control.core.design.disturbance_regulator`).
     dob_beta_gain : float
         ``gamma_beta`` of the beta estimate of the resonant observer (0: ``beta`` fixed at
         ``dob_length``; :mod:`wip_control.core.disturbance_observer`), 1/(rad^2 s).
     dob_beta_range : 2 floats
         Projection bounds of the beta estimate, m.
-    dob_input_gain : 2 floats
-        ``Gamma`` of the regulator equations: the generator input that does it, rad/s^2 per
-        m/s^2 and per m/s^3. The law is ``v = -K_s (x_s - Pi w) + Gamma w`` with the estimate
-        ``w = (delta_hat, rate_hat)`` (:func:`wip_control.core.design.disturbance_regulator`).
     """
 
     neurons: int = param(65, unit='1', lo=1, hi=100000)
