@@ -84,12 +84,13 @@ def sleep_briefly() -> None:
 
 
 def start_graph(processes: ProcessGroup, directory: Path, controller: str = 'adaptive',
-                overrides: tuple[str, ...] = (), wait_for: tuple[str, ...] = ()) -> Path:
+                overrides: tuple[str, ...] = (), wait_for: tuple[str, ...] = (),
+                config: Path = PAPER) -> Path:
     """Start every node of the graph as its own process, the way ``ros2 run`` would, with the
     plant on ``autostart`` waiting for every node (and ``wait_for``) to report ready."""
     from wip_control.core.config import load_config
     from wip_control.tools import graph
-    cfg = load_config(PAPER, None, list(overrides))
+    cfg = load_config(config, None, list(overrides))
     nodes = graph.nodes_for(controller)
     names = [n.name for n in nodes if n.name != 'plant'] + list(wait_for)
     params = graph.write_params(cfg, directory / 'params.yaml', graph.plant_extra(True, names))

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 
-from conftest import load_json, node_status, probe_cmd, start_graph, wait_file
+from conftest import DEFAULT, load_json, node_status, probe_cmd, start_graph, wait_file
 import pytest
 
 from wip_control.core.counters import MESSAGES_REJECTED
@@ -28,10 +28,12 @@ def test_bad_input_is_rejected_counted_and_survived(processes, tmp_path, control
     processes.start('probe', probe_cmd('observe', str(out), controller=controller))
     # Lockstep: the chain paces itself, so no subscription queue overflows and every bad
     # message is looked at (in realtime a node that falls behind keeps only the newest 10).
+    # default.yaml: paper.yaml falls on its own at ~7 s of sim time, which a fast graph reaches
+    # before the checks below are done (a fall that is not the injection's).
     start_graph(processes, tmp_path, controller, (
         'plant.sim.pacing=lockstep', 'plant.sim.duration=600.0',
         f'{controller}_controller.safety.torque_limit={TORQUE_LIMIT}'),
-        wait_for=('topic_probe',))
+        wait_for=('topic_probe',), config=DEFAULT)
     wait_file(out, 60, 'the graph to run', lambda d: len(d['controller_torques']) > 50)
     sent = tmp_path / 'sent.json'
     injector = processes.start('injector', probe_cmd('inject', str(sent), '--repeat',
