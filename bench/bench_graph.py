@@ -4,8 +4,10 @@ Lockstep: control steps/s through the chain plant -> trajectory_generator -> ref
 adaptive_controller -> plant and the real-time factor of the paper scenario at Tc = 1 ms and
 2 ms, each beside the in-process sampled loop (``closed_loop.run_sampled``) of the same run, with
 variants: EventsExecutor vs SingleThreadedExecutor, subscription depth, /clock every step
-(default: every 10 ms of sim time), all nodes composed in one process, the recorder on. CPU per
-step is per process (user + system, from /proc), bringup's own process included. Realtime:
+(default: every 10 ms of sim time), all nodes composed in one process, the recorder on, and
+the Fast DDS defaults instead of the stack's writer profile (``WIP_FASTDDS_PROFILE=off``, see
+``config/fastdds_writer.xml``), without and with the recorder. CPU per step is per process
+(user + system, from /proc), bringup's own process included. Realtime:
 period jitter p50/p99, overruns and command age at 500 Hz and 1 kHz.
 
 Each graph run is a ``wip-bringup`` child process on its own ROS domain (localhost discovery,
@@ -29,6 +31,9 @@ from wip_control.core.closed_loop import run_sampled
 from wip_control.core.config import load_config, packaged_config
 from wip_control.core.counters import LOCKSTEP_MISSES, OVERRUNS
 from wip_control.tools import processes
+
+#: The environment of a run with the Fast DDS defaults (no stack writer profile).
+DDS_DEFAULTS = {'WIP_FASTDDS_PROFILE': 'off'}
 
 
 def in_process(period: float, duration: float, controller: str = 'adaptive') -> dict:
@@ -94,7 +99,10 @@ def main(argv: list[str] | None = None) -> int:
                          ('events, depth 1', {'depth': 1}),
                          ('events, /clock every step', {'clock_period': 0.0}),
                          ('composed (1 process)', {'composed': True}),
-                         ('events + recorder', {'record': True})]
+                         ('events + recorder', {'record': True}),
+                         ('events, Fast DDS defaults', {'env_extra': DDS_DEFAULTS}),
+                         ('events + recorder, Fast DDS defaults',
+                          {'record': True, 'env_extra': DDS_DEFAULTS})]
         for period in (1e-3, 2e-3):
             ref = in_process(period, args.duration)
             rows.append((f'Tc {period * 1e3:g} ms in-process', ref, ref))
@@ -130,6 +138,13 @@ def main(argv: list[str] | None = None) -> int:
                   f'{rec["steps_per_s"] / composed["steps_per_s"]:.2f} x the composed mode '
                   f'({composed["steps_per_s"]:.0f} steps/s, no recorder), RTF '
                   f'{rec["rtf"]:.2f}')
+        for label, base in (('', plain), (' + recorder', rec)):
+            defaults = by_name.get(f'Tc 1 ms lockstep, events{label}, Fast DDS defaults', {})
+            if 'steps_per_s' in base and 'steps_per_s' in defaults:
+                print(f'stack writer profile{label}: steps/s x '
+                      f'{base["steps_per_s"] / defaults["steps_per_s"]:.2f}, CPU per step x '
+                      f'{base["cpu_us_per_step"] / defaults["cpu_us_per_step"]:.2f} against the '
+                      'Fast DDS defaults')
         if 'steps_per_s' in plain and 'steps_per_s' in rec:
             print(f'recorder: {100 * rec.get("recorder_cpu_share", 0.0):.0f} % of the graph\'s '
                   f'CPU; lockstep steps/s with / without recorder = '

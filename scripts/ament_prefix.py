@@ -14,7 +14,8 @@ cannot hold symlinks anyway. What ``ros2`` looks up, under ``PREFIX`` on ``AMENT
 * ``lib/wip_control/<executable>``: a small launcher per entry of ``ROS_EXECUTABLES`` that runs
   ``PREFIX/bin/<executable>``, the console script of the editable install (so it runs the
   source tree);
-* ``share/wip_control/package.xml``, ``launch/*.launch.py``, ``config/*.yaml``: one symlink per
+* ``share/wip_control/package.xml``, ``launch/*.launch.py``, ``config/*.yaml`` and
+  ``config/*.xml`` (the Fast DDS writer profile): one symlink per
   file into the source tree, as ``colcon build --symlink-install`` makes them, so an edit of a
   launch or config file shows at once. Files, not directories: ``ros2 launch`` finds a launch
   file with ``os.walk`` of the share directory, which does not descend into a symlinked
@@ -33,7 +34,7 @@ import sys
 
 PACKAGE = 'wip_control'
 REPO = Path(__file__).resolve().parents[1]
-SHARED = {'launch': '*.launch.py', 'config': '*.yaml'}
+SHARED = {'launch': ('*.launch.py',), 'config': ('*.yaml', '*.xml')}
 
 
 def _replace_with_link(link: Path, target: Path) -> None:
@@ -89,12 +90,12 @@ def install(prefix: Path, repo: Path = REPO) -> list[Path]:
     share.mkdir(parents=True, exist_ok=True)
     _replace_with_link(share / 'package.xml', repo / 'package.xml')
     made.append(share / 'package.xml')
-    for sub, pattern in SHARED.items():
+    for sub, patterns in SHARED.items():
         directory = share / sub
         if directory.is_symlink():  # an earlier layout: a symlinked directory
             directory.unlink()
         directory.mkdir(exist_ok=True)
-        sources = sorted((repo / sub).glob(pattern))
+        sources = sorted(s for pattern in patterns for s in (repo / sub).glob(pattern))
         for source in sources:
             _replace_with_link(directory / source.name, source)
             made.append(directory / source.name)

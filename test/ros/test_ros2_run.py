@@ -167,7 +167,7 @@ def test_the_readme_setup_makes_the_package_visible_to_ros2(monkeypatch):
     # editable: the shared files are the source tree's, so an edit shows without reinstalling
     assert found[0].resolve() == REPO / 'launch' / 'wip.launch.py'
     assert (share / 'package.xml').resolve() == REPO / 'package.xml'
-    for name in ('paper.yaml', 'default.yaml'):
+    for name in ('paper.yaml', 'default.yaml', 'fastdds_writer.xml'):
         assert (share / 'config' / name).resolve() == REPO / 'config' / name
     # every executable of the one table, where ros2 run looks for it
     for exe in sorted(setup_executables()):

@@ -43,7 +43,7 @@ from wip_control.bag.metadata import BagError
 from wip_control.bag.playback import CLOCK_TOPIC
 from wip_control.bag.reader import BagReader
 from wip_control.bag.ready import read_ready_file, recording_with_publishers
-from wip_control.ros import spin
+from wip_control.ros import middleware, spin
 from wip_control.ros.bag_qos import adapt_offer_to_recorded, import_message_type
 
 RCLError = _rclpy.RCLError
@@ -181,6 +181,7 @@ def main(args: Sequence[str] | None = None) -> int:
     argv = list(sys.argv if args is None else args)
     options = playback.build_parser(__doc__.splitlines()[0]).parse_args(
         remove_ros_args(argv)[1:])
+    middleware.use_writer_profile()
     rclpy.init(args=argv)
     node = None
     reader = None

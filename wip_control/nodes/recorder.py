@@ -94,6 +94,7 @@ from wip_control.bag.recording import (
 from wip_control.bag.recover import RUN_METADATA_RECORD
 from wip_control.bag.writer import BagWriteError, BagWriter
 from wip_control.core.stopsignals import set_signal_handler
+from wip_control.ros import middleware
 from wip_control.ros.bag_qos import adapt_request_to_offers, import_message_type, qos_to_bag
 from wip_control.ros.errors import StartupError
 from wip_control.ros.params import NodeParameters
@@ -566,6 +567,7 @@ def main(args: Sequence[str] | None = None) -> int:
     stop = books.StopFlag()
     for sig in (signal.SIGINT, signal.SIGTERM):
         set_signal_handler(sig, stop.handle)
+    middleware.use_writer_profile()
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:

@@ -23,6 +23,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
 from wip_control.core.config import ConfigError, load_yaml
 from wip_control.core.stopsignals import set_signal_handler
+from wip_control.ros import middleware
 from wip_control.ros.errors import StartupError
 from wip_control.ros.node import StackNode
 from wip_control.ros.params import params_files
@@ -221,6 +222,7 @@ def node_main(factory: Callable[[], StackNode], args: list[str] | None = None) -
         try:
             for path in params_files(argv):  # rcl's parser keeps the last of a duplicate key
                 load_yaml(path)
+            middleware.use_writer_profile()
             rclpy.init(args=argv)
         except ConfigError as exc:
             print(f'[{name}] cannot start: {exc}', file=sys.stderr, flush=True)

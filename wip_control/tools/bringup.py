@@ -882,6 +882,9 @@ def run(args: argparse.Namespace, out: Callable[[str], None] = print) -> RunRepo
         if key in the_run.env:
             os.environ[key] = the_run.env[key]
     import rclpy
+
+    from wip_control.ros import middleware
+    middleware.use_writer_profile()
     rclpy.init(args=[], domain_id=domain)
     raws: dict[str, dict[str, list[bytes]]] = {}
     statuses: dict[str, tuple[int, str, dict[str, str]]] = {}

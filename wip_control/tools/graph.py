@@ -235,8 +235,9 @@ def _composed_main(controller: str, argv: list[str], command: bool = True) -> in
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
-    from wip_control.ros import errors, spin
+    from wip_control.ros import errors, middleware, spin
     spin.install_stop_handlers()  # SIGINT/SIGTERM: a clean stop, no KeyboardInterrupt
+    middleware.use_writer_profile()
     rclpy.init(args=argv)
     nodes: list[Any] = []
     try:
