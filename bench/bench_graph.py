@@ -13,7 +13,7 @@ period jitter p50/p99, overruns and command age at 500 Hz and 1 kHz.
 Each graph run is a ``wip-bringup`` child process on its own ROS domain (localhost discovery,
 no recording); its numbers come from the plant's final diagnostics (``summary.json``).
 
-    .venv/bin/python bench/bench_graph.py [--duration S] [--quick]
+    .venv/bin/python bench/bench_graph.py [--duration S] [--quick] [--repeats K]
 """
 
 from __future__ import annotations
@@ -83,10 +83,22 @@ def graph_run(workdir: Path, label: str, period: float, duration: float, mode: s
     return result
 
 
+def median_run(results: list[dict]) -> dict:
+    """The run of median steps/s among ``results`` (with every run's steps/s as ``each``), or
+    the first failure when none ran."""
+    good = sorted((r for r in results if 'error' not in r), key=lambda r: r['steps_per_s'])
+    if not good:
+        return results[0]
+    return {**good[len(good) // 2], 'each': [r['steps_per_s'] for r in good]}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--duration', type=float, default=5.0, help='paper scenario length, s')
     ap.add_argument('--quick', action='store_true', help='only the default variants')
+    ap.add_argument('--repeats', type=int, default=1,
+                    help='runs of each lockstep variant, interleaved; the table shows the median '
+                         '(by steps/s) and every run steps/s')
     args = ap.parse_args(argv)
     print(f'bench_graph: paper scenario {args.duration:g} s, {os.cpu_count()} CPUs, load '
           f'{os.getloadavg()[0]:.2f} at start', flush=True)
@@ -107,24 +119,30 @@ def main(argv: list[str] | None = None) -> int:
             ref = in_process(period, args.duration)
             rows.append((f'Tc {period * 1e3:g} ms in-process', ref, ref))
             print(f'  {rows[-1][0]}: {ref["steps_per_s"]:.0f} steps/s', flush=True)
-            for label, kw in variants:
-                if period != 1e-3 and kw:
-                    continue  # variants at 1 ms only
-                name = f'Tc {period * 1e3:g} ms lockstep, {label}'
-                res = graph_run(work, name, period, args.duration, **kw)
-                rows.append((name, res, ref))
-                print(f'  {name}: {res}', flush=True)
+            runs: dict[str, list[dict]] = {}
+            for k in range(max(1, args.repeats)):  # interleaved: a noisy minute hits all
+                for label, kw in variants:
+                    if period != 1e-3 and kw:
+                        continue  # variants at 1 ms only
+                    name = f'Tc {period * 1e3:g} ms lockstep, {label}'
+                    res = graph_run(work, f'{name} {k}', period, args.duration, **kw)
+                    runs.setdefault(name, []).append(res)
+                    print(f'  {name}: {res}', flush=True)
+            for name, results in runs.items():
+                rows.append((name, median_run(results), ref))
         print()
-        print(f'{"lockstep run":48s} {"steps/s":>8s} {"RTF":>6s} {"ratio":>6s} '
+        print(f'{"lockstep run":56s} {"steps/s":>8s} {"RTF":>6s} {"ratio":>6s} '
               f'{"CPU us/step":>11s} {"misses":>6s}')
         for name, res, ref in rows:
             if 'error' in res:
-                print(f'{name:48s} FAILED: {res["error"]}')
+                print(f'{name:56s} FAILED: {res["error"]}')
                 continue
             ratio = res['steps_per_s'] / ref['steps_per_s']
             cpu = f'{res["cpu_us_per_step"]:.0f}' if 'cpu_us_per_step' in res else '-'
-            print(f'{name:48s} {res["steps_per_s"]:8.0f} {res["rtf"]:6.3f} {ratio:6.3f} '
-                  f'{cpu:>11s} {res.get("misses", 0):6d}')
+            each = res.get('each', [])
+            more = f'   (steps/s {", ".join(f"{v:.0f}" for v in each)})' if len(each) > 1 else ''
+            print(f'{name:56s} {res["steps_per_s"]:8.0f} {res["rtf"]:6.3f} {ratio:6.3f} '
+                  f'{cpu:>11s} {res.get("misses", 0):6d}{more}')
             per_node = res.get('cpu_us_per_step_by_node', {})
             if per_node:
                 print(' ' * 4 + 'CPU us/step by process: ' + ', '.join(
