@@ -127,3 +127,24 @@ def test_set_gains_swaps_the_law_of_the_baseline():
     core.set_gains(dataclasses.replace(cfg.baseline, k12=2.0 * cfg.baseline.k12))  # yaw error
     after = core.step(0.0, meas, trajectory(yaw_d=0.1))
     assert after.tau1 - before.tau1 == pytest.approx(cfg.baseline.k12 * 0.1)  # -k12 (0 - 0.1)
+
+
+@pytest.mark.parametrize('mode,after', [('finite', 'restart'), ('finite', 'zero'),
+                                        ('finite', 'algebraic'), ('receding', 'restart'),
+                                        ('algebraic', 'restart')])
+def test_the_nodes_flat_reference_is_the_flattened_sample_value_for_value(mode, after):
+    """``step_array`` (the node's path, no arrays built) == ``reference_to_array(step)``,
+    exactly, before, inside and after the horizon (gains interpolated, restarted, constant)."""
+    cfg = ReferenceConfig()
+    cfg = dataclasses.replace(cfg, lqr=dataclasses.replace(cfg.lqr, horizon_mode=mode,
+                                                           after_tf=after))
+    gen = ReferenceGenerator(cfg)
+    rng = np.random.default_rng(12)
+    tf = cfg.lqr.tf
+    for t in [-0.5, 0.0, 1e-3, 0.37, tf / 2, tf - 1e-9, tf, tf + 0.123, 2.5 * tf]:
+        y = rng.normal(size=6)
+        traj = trajectory(float(t), yaw_d=y[0], tilt_d=y[1], yaw_rate_d=y[2],
+                          tilt_rate_d=y[3], yaw_acc_d=y[4], tilt_acc_d=y[5])
+        flat = gen.step_array(traj)
+        assert flat == reference_to_array(traj.stamp, gen.step(traj)), t
+        assert len(flat) == REFERENCE_ARRAY_SIZE and all(type(v) is float for v in flat)

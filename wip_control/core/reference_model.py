@@ -258,13 +258,13 @@ class LQRReferenceModel:
         after = self._algebraic[_CD] if self.params.after_tf == 'algebraic' else self._vals[0][_CD]
         return (after - before).reshape(2, 2)
 
-    def sample(self, t: float, xi_d: Sequence[float], xi_d_dot: Sequence[float],
-               xi_d_ddot: Sequence[float]) -> ReferenceSample:
-        """Reference model at ``t`` for the desired ``xi_d`` and its derivatives (2-vectors:
-        yaw, tilt)."""
-        g = self.gain_vector(t)
-        k00, k01, k10, k11, c00, c01, c10, c11 = g[:8].tolist()
-        G = g[_G].tolist()
+    def _sample_floats(self, t: float, xi_d: Sequence[float], xi_d_dot: Sequence[float],
+                       xi_d_ddot: Sequence[float]) -> tuple[list[float], list[float]]:
+        """``(g, values)``: the gain vector at ``t`` as floats, and ``[y0, y1, yd0, yd1, ydd0,
+        ydd1, f0, f1, eta0, eta1]`` (the inputs as floats, ``F_eta`` and ``eta``)."""
+        g = self.gain_vector(t).tolist()
+        k00, k01, k10, k11, c00, c01, c10, c11 = g[:8]
+        G = g[_G]
         y0, y1 = float(xi_d[0]), float(xi_d[1])
         yd0, yd1 = float(xi_d_dot[0]), float(xi_d_dot[1])
         ydd0, ydd1 = float(xi_d_ddot[0]), float(xi_d_ddot[1])
@@ -274,9 +274,30 @@ class LQRReferenceModel:
         (m00, m01), (m10, m11) = self._Md_list
         eta0 = f0 + m00 * ydd0 + m01 * ydd1 + c00 * yd0 + c01 * yd1 + k00 * y0 + k01 * y1
         eta1 = f1 + m10 * ydd0 + m11 * ydd1 + c10 * yd0 + c11 * yd1 + k10 * y0 + k11 * y1
+        return g, [y0, y1, yd0, yd1, ydd0, ydd1, f0, f1, eta0, eta1]
+
+    def sample(self, t: float, xi_d: Sequence[float], xi_d_dot: Sequence[float],
+               xi_d_ddot: Sequence[float]) -> ReferenceSample:
+        """Reference model at ``t`` for the desired ``xi_d`` and its derivatives (2-vectors:
+        yaw, tilt)."""
+        g, (y0, y1, yd0, yd1, ydd0, ydd1, f0, f1, eta0, eta1) = \
+            self._sample_floats(t, xi_d, xi_d_dot, xi_d_ddot)
         return ReferenceSample(np.array([y0, y1]), np.array([yd0, yd1]),
                                np.array([ydd0, ydd1]), self._Md,
-                               np.array([[k00, k01], [k10, k11]]),
-                               np.array([[c00, c01], [c10, c11]]),
-                               g[_CDD].reshape(2, 2), np.array([f0, f1]),
+                               np.array(g[_KR]).reshape(2, 2),
+                               np.array(g[_CD]).reshape(2, 2),
+                               np.array(g[_CDD]).reshape(2, 2), np.array([f0, f1]),
                                np.array([eta0, eta1]))
+
+    def sample_flat(self, stamp: float, t: float, xi_d: Sequence[float],
+                    xi_d_dot: Sequence[float], xi_d_ddot: Sequence[float]) -> list[float]:
+        """:meth:`sample` flattened, without the arrays: ``[stamp, xi_d[0], xi_d_dot[0],
+        xi_d_ddot[0], xi_d[1], xi_d_dot[1], xi_d_ddot[1], M_d, K_r, C_d, C_d_dot (row-major
+        2x2 each), F_eta, eta]``, the order of
+        :func:`wip_control.core.stack.reference_to_array` (a unit test keeps the two equal,
+        value for value). The reference-model node's per-message path."""
+        g, (y0, y1, yd0, yd1, ydd0, ydd1, f0, f1, eta0, eta1) = \
+            self._sample_floats(t, xi_d, xi_d_dot, xi_d_ddot)
+        (m00, m01), (m10, m11) = self._Md_list
+        return [float(stamp), y0, yd0, ydd0, y1, yd1, ydd1, m00, m01, m10, m11, *g[:12],
+                f0, f1, eta0, eta1]

@@ -112,6 +112,13 @@ class ReferenceGenerator:
                                  (traj.yaw_rate_d, traj.tilt_rate_d),
                                  (traj.yaw_acc_d, traj.tilt_acc_d))
 
+    def step_array(self, traj: TrajectorySample) -> list[float]:
+        """``reference_to_array(traj.stamp, self.step(traj))`` without building the arrays
+        (the same values; what the node publishes)."""
+        return self.model.sample_flat(traj.stamp, traj.stamp, (traj.yaw_d, traj.tilt_d),
+                                      (traj.yaw_rate_d, traj.tilt_rate_d),
+                                      (traj.yaw_acc_d, traj.tilt_acc_d))
+
 
 #: Elements of a flattened reference sample: stamp, xi_d, xi_d_dot, xi_d_ddot (interleaved per
 #: channel), M_d, K_r, C_d, C_d_dot (row-major 2x2), F_eta, eta. The wire layout

@@ -5,8 +5,8 @@ Subscribes ``tilt_reference``; for each sample publishes one ``reference_model``
 gets the identical answer again (:class:`wip_control.core.pairing.AnswerCache`), an earlier
 one or one too far ahead is rejected and counted (:class:`wip_control.core.gates.StampGate`:
 time never goes back within a run). The arithmetic is
-:class:`wip_control.core.stack.ReferenceGenerator` and
-:func:`wip_control.core.stack.reference_to_array`.
+:meth:`wip_control.core.stack.ReferenceGenerator.step_array` (the values of
+:func:`wip_control.core.stack.reference_to_array` of its ``step``).
 Every parameter is read-only: the Riccati tables are computed once at start.
 """
 
@@ -26,7 +26,7 @@ from wip_control.core.gates import (
     StampGate,
 )
 from wip_control.core.pairing import AnswerCache, Arrival
-from wip_control.core.stack import reference_to_array, ReferenceGenerator, TrajectorySample
+from wip_control.core.stack import ReferenceGenerator, TrajectorySample
 from wip_control.ros import codecs, qos, spin
 from wip_control.ros.node import StackNode
 from wip_control.wire.layouts import (
@@ -87,7 +87,7 @@ class ReferenceNode(StackNode):
         self.stamps.commit(t_ns)
         self.motion.commit(t_ns, values)
         sample = TrajectorySample(*values)
-        data = self._out.encode(reference_to_array(sample.stamp, self.core.step(sample)))
+        data = self._out.encode(self.core.step_array(sample))
         self.pub.publish(data)
         self.answers.store(t_ns, data)
 
