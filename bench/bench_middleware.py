@@ -33,10 +33,10 @@ import time
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from wip_control.tools import processes  # noqa: E402
+from wip_control.tools.cpuload import process_cpu_seconds  # noqa: E402
 
 ROLES = ('trajectory_generator', 'reference_model', 'adaptive_controller', 'command')
 CLOCK_EVERY = 10
-TICK = os.sysconf('SC_CLK_TCK')
 
 
 def _role(role: str, steps: int, recorder: bool) -> int:
@@ -138,9 +138,9 @@ def _role(role: str, steps: int, recorder: bool) -> int:
         rclpy.try_shutdown()
 
 
-def _cpu_ticks(pid: int) -> int:
-    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
-    return int(fields[11]) + int(fields[12])  # utime + stime
+def _cpu(pid: int) -> float:
+    """CPU seconds of a role (0 if it is gone: its row then shows nonsense, never a crash)."""
+    return process_cpu_seconds(pid) or 0.0
 
 
 def run(steps: int, recorder: bool, profile: bool) -> dict:
@@ -164,9 +164,9 @@ def run(steps: int, recorder: bool, profile: bool) -> dict:
             if not line.startswith('START'):
                 return {'error': line.strip() or 'the plant role ended early'}
             pids = {r: p.pid for r, p in zip(roles, others)} | {'plant': plant.pid}
-            before = {r: _cpu_ticks(pid) for r, pid in pids.items()}
+            before = {r: _cpu(pid) for r, pid in pids.items()}
             line = plant.stdout.readline().decode()
-            after = {r: _cpu_ticks(pid) for r, pid in pids.items()}
+            after = {r: _cpu(pid) for r, pid in pids.items()}
             if not line.startswith('END'):
                 return {'error': line.strip() or 'the plant role ended early'}
             _, count, wall = line.split()
@@ -174,7 +174,7 @@ def run(steps: int, recorder: bool, profile: bool) -> dict:
         finally:
             for proc in [plant, *others]:
                 processes.stop(proc)
-    cpu = {r: (after[r] - before[r]) / TICK * 1e6 / max(count_i, 1) for r in pids}
+    cpu = {r: (after[r] - before[r]) * 1e6 / max(count_i, 1) for r in pids}
     return {'steps_per_s': count_i / wall_f, 'cpu_us_per_step': sum(cpu.values()),
             'by_process': cpu}
 

@@ -289,9 +289,9 @@ class LQRReferenceModel:
                                np.array(g[_CDD]).reshape(2, 2), np.array([f0, f1]),
                                np.array([eta0, eta1]))
 
-    def sample_flat(self, stamp: float, t: float, xi_d: Sequence[float],
-                    xi_d_dot: Sequence[float], xi_d_ddot: Sequence[float]) -> list[float]:
-        """:meth:`sample` flattened, without the arrays: ``[stamp, xi_d[0], xi_d_dot[0],
+    def sample_flat(self, t: float, xi_d: Sequence[float], xi_d_dot: Sequence[float],
+                    xi_d_ddot: Sequence[float]) -> list[float]:
+        """:meth:`sample` flattened, without the arrays: ``[t, xi_d[0], xi_d_dot[0],
         xi_d_ddot[0], xi_d[1], xi_d_dot[1], xi_d_ddot[1], M_d, K_r, C_d, C_d_dot (row-major
         2x2 each), F_eta, eta]``, the order of
         :func:`wip_control.core.stack.reference_to_array` (a unit test keeps the two equal,
@@ -299,5 +299,5 @@ class LQRReferenceModel:
         g, (y0, y1, yd0, yd1, ydd0, ydd1, f0, f1, eta0, eta1) = \
             self._sample_floats(t, xi_d, xi_d_dot, xi_d_ddot)
         (m00, m01), (m10, m11) = self._Md_list
-        return [float(stamp), y0, yd0, ydd0, y1, yd1, ydd1, m00, m01, m10, m11, *g[:12],
+        return [float(t), y0, yd0, ydd0, y1, yd1, ydd1, m00, m01, m10, m11, *g[:12],
                 f0, f1, eta0, eta1]

@@ -115,7 +115,7 @@ class ReferenceGenerator:
     def step_array(self, traj: TrajectorySample) -> list[float]:
         """``reference_to_array(traj.stamp, self.step(traj))`` without building the arrays
         (the same values; what the node publishes)."""
-        return self.model.sample_flat(traj.stamp, traj.stamp, (traj.yaw_d, traj.tilt_d),
+        return self.model.sample_flat(traj.stamp, (traj.yaw_d, traj.tilt_d),
                                       (traj.yaw_rate_d, traj.tilt_rate_d),
                                       (traj.yaw_acc_d, traj.tilt_acc_d))
 

@@ -32,10 +32,9 @@ def profile_path() -> Path | None:
     """The packaged writer profile, or ``None`` if it is not installed."""
     from wip_control.core.config import ConfigError, packaged_config
     try:
-        path = packaged_config(PROFILE_NAME)
+        return packaged_config(PROFILE_NAME)
     except (ConfigError, OSError):
         return None
-    return path if path.is_file() else None
 
 
 def use_writer_profile(environ: MutableMapping[str, str] | None = None) -> str | None:

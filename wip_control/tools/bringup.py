@@ -44,6 +44,7 @@ from wip_control.core.config import (
 from wip_control.core.counters import COUNTERS, OVERRUNS
 from wip_control.core.metrics import compute_metrics, format_table
 from wip_control.tools import graph, processes
+from wip_control.tools.cpuload import process_cpu_seconds
 from wip_control.wire import cdr
 from wip_control.wire.layouts import (
     CONTROLLER_STATE,
@@ -520,13 +521,10 @@ class _Run:
     def cpu_seconds(self) -> dict[str, float]:
         """CPU time (user + system, s) used so far by each running child."""
         out = {}
-        tick = os.sysconf('SC_CLK_TCK')
         for name, m in self.group.processes.items():
-            try:
-                fields = Path(f'/proc/{m.proc.pid}/stat').read_text().rsplit(')', 1)[1].split()
-            except OSError:
-                continue
-            out[name] = (int(fields[11]) + int(fields[12])) / tick
+            seconds = process_cpu_seconds(m.proc.pid)
+            if seconds is not None:
+                out[name] = seconds
         return out
 
     def _dead(self, finished: Collection[str] = ()) -> list[str]:
