@@ -45,6 +45,30 @@ def test_basis_satisfies_lemma_1_bounds():
         assert np.linalg.eigvalsh(np.outer(Sn, Sn)).max() < 1.0  # eq 4, first bound
 
 
+def test_basis_is_the_column_order_product_of_its_powers_bit_for_bit():
+    """S_i = prod_j t_j^d_j(i), t = tanh(z / scale), t^e = t^(e-1) t, multiplied over the
+    columns in order (the definition the batch engine also follows): the factor tables give
+    exactly that, normalised or not, for the paper's basis and for other sizes and orders."""
+    rng = np.random.default_rng(11)
+    for m, l, order, scale, normalize in ((6, 65, 3, None, False),
+                                          (6, 65, 3, [1e3, 0.5, 1e3, 0.5, 0.05, 0.05], True),
+                                          (6, 120, 4, None, True), (3, 10, 4, None, False),
+                                          (6, 6, 1, None, False)):
+        basis = HONNBasis(m, l, order, None if scale is None else np.array(scale), normalize)
+        for z in rng.normal(scale=2.0, size=(300, m)):
+            t = np.tanh(z / basis.input_scale)
+            expected = []
+            for row in basis.exponents:
+                prod = 1.0
+                for j, e in enumerate(row):
+                    power = 1.0
+                    for _ in range(e):
+                        power = power * t[j]
+                    prod = prod * power
+                expected.append(basis.factor * prod)
+            assert basis(z).tolist() == expected
+
+
 def test_weight_law_direction_and_sigma_modification():
     p = AGICTParams()
     g = AGICT(p)

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from wip_control.core.adaptive import reference_floats
 from wip_control.core.config import AdaptiveConfig, BaselineConfig, ReferenceConfig
 from wip_control.core.reference_model import ReferenceSample
 from wip_control.core.safety import SafetyParams
@@ -15,6 +16,7 @@ from wip_control.core.stack import (
     AdaptiveTorqueController,
     BaselineTorqueController,
     REFERENCE_ARRAY_SIZE,
+    reference_floats_from_array,
     reference_from_array,
     reference_to_array,
     ReferenceGenerator,
@@ -64,6 +66,20 @@ def test_reference_array_round_trips_exactly():
     assert stamp == 1.5
     for name in ReferenceSample._fields:
         np.testing.assert_array_equal(getattr(back, name), getattr(ref, name))
+
+
+def test_reference_floats_from_the_array_are_those_of_the_sample():
+    """The controller node's path (floats straight from the wire array) reads the same values
+    as the in-process path (arrays of a ReferenceSample), so the adaptive law gets equal
+    inputs either way."""
+    ref = distinct_sample()
+    floats = reference_floats_from_array(reference_to_array(0.5, ref))
+    assert floats == reference_floats(ref)
+    assert (floats.r1, floats.rdd0, floats.m01, floats.k10, floats.d11, floats.eta1) == \
+        (ref.xi_d[1], ref.xi_d_ddot[0], ref.M_d[0, 1], ref.K_r[1, 0], ref.C_d_dot[1, 1],
+         ref.eta[1])
+    with pytest.raises(ValueError, match='27'):
+        reference_floats_from_array([0.0] * 28)
 
 
 def test_reference_array_of_the_wrong_size_is_rejected():

@@ -150,14 +150,59 @@ def initial_state(p: AdaptiveParams) -> np.ndarray:
     return np.concatenate([np.asarray(p.theta0, dtype=float), np.zeros(2)])
 
 
-def lambda_of(ref: ReferenceSample, gamma_z: tuple[float, float]) -> tuple[float, ...]:
+class ReferenceFloats(NamedTuple):
+    """What the law reads of a reference-model sample, as plain floats (index 0: yaw,
+    1: tilt; the 2x2 matrices row-major): ``xi_d``, its two derivatives, ``M_d``, ``K_r``,
+    ``C_d``, ``C_d_dot`` and ``eta``. From a :class:`ReferenceSample` with
+    :func:`reference_floats`; the controller node builds it straight from the wire array
+    (:func:`wip_control.core.stack.reference_floats_from_array`), with the same values."""
+
+    r0: float
+    r1: float
+    rd0: float
+    rd1: float
+    rdd0: float
+    rdd1: float
+    m00: float
+    m01: float
+    m10: float
+    m11: float
+    k00: float
+    k01: float
+    k10: float
+    k11: float
+    c00: float
+    c01: float
+    c10: float
+    c11: float
+    d00: float
+    d01: float
+    d10: float
+    d11: float
+    eta0: float
+    eta1: float
+
+
+def reference_floats(ref: ReferenceSample | ReferenceFloats) -> ReferenceFloats:
+    """``ref`` as :class:`ReferenceFloats` (returned as it is if it already is one)."""
+    if isinstance(ref, ReferenceFloats):
+        return ref
+    return ReferenceFloats(*ref.xi_d.tolist(), *ref.xi_d_dot.tolist(),
+                           *ref.xi_d_ddot.tolist(), *ref.M_d.ravel().tolist(),
+                           *ref.K_r.ravel().tolist(), *ref.C_d.ravel().tolist(),
+                           *ref.C_d_dot.ravel().tolist(), *ref.eta.tolist())
+
+
+def lambda_of(ref: ReferenceSample | ReferenceFloats,
+              gamma_z: tuple[float, float]) -> tuple[float, ...]:
     """``Lambda = M_d^-1 C_d - Gamma`` and ``Lambda_dot = M_d^-1 C_d_dot``, row-major: 8 floats
     ``(L00, L01, L10, L11, Ld00, Ld01, Ld10, Ld11)``."""
-    (m00, m01), (m10, m11) = ref.M_d.tolist()
+    f = reference_floats(ref)
+    m00, m01, m10, m11 = f.m00, f.m01, f.m10, f.m11
     det = m00 * m11 - m01 * m10
     i00, i01, i10, i11 = m11 / det, -m01 / det, -m10 / det, m00 / det
-    (c00, c01), (c10, c11) = ref.C_d.tolist()
-    (d00, d01), (d10, d11) = ref.C_d_dot.tolist()
+    c00, c01, c10, c11 = f.c00, f.c01, f.c10, f.c11
+    d00, d01, d10, d11 = f.d00, f.d01, f.d10, f.d11
     g0, g1 = gamma_z
     return (i00 * c00 + i01 * c10 - g0, i00 * c01 + i01 * c11,
             i10 * c00 + i11 * c10, i10 * c01 + i11 * c11 - g1,
@@ -173,8 +218,8 @@ def shift_eta_l(eta_l: tuple[float, float], d_lambda: tuple[float, float, float,
             eta_l[1] - (d_lambda[2] * e[0] + d_lambda[3] * e[1]))
 
 
-def control_law(state: np.ndarray, xi: np.ndarray, xi_dot: np.ndarray, ref: ReferenceSample,
-                p: AdaptiveParams) -> AdaptiveOutput:
+def control_law(state: np.ndarray, xi: np.ndarray, xi_dot: np.ndarray,
+                ref: ReferenceSample | ReferenceFloats, p: AdaptiveParams) -> AdaptiveOutput:
     """Evaluate eqs 40-50 at one instant (pure: returns the state derivative, mutates nothing).
 
     Parameters
@@ -183,17 +228,15 @@ def control_law(state: np.ndarray, xi: np.ndarray, xi_dot: np.ndarray, ref: Refe
         ``[Theta_hat (4), eta_l (2)]``.
     xi, xi_dot : ndarray (2,)
         Measured ``[yaw, tilt]`` (rad) and their rates (rad/s).
-    ref : ReferenceSample
+    ref : ReferenceSample or ReferenceFloats
         Reference model at the same instant.
     """
     # Plain-float 2x2 algebra: several times faster than NumPy at this size (DESIGN.md).
     th0, th1, th2, th3, el0, el1 = state.tolist()
-    (m00, m01), (m10, m11) = ref.M_d.tolist()
+    (r0, r1, rd0, rd1, rdd0, rdd1, m00, m01, m10, m11, k00, k01, k10, k11, c00, c01, c10, c11,
+     d00, d01, d10, d11, eta0, eta1) = reference_floats(ref)
     det = m00 * m11 - m01 * m10
     i00, i01, i10, i11 = m11 / det, -m01 / det, -m10 / det, m00 / det  # M_d^-1
-    (c00, c01), (c10, c11) = ref.C_d.tolist()
-    (k00, k01), (k10, k11) = ref.K_r.tolist()
-    (d00, d01), (d10, d11) = ref.C_d_dot.tolist()
     g0, g1 = p.gamma_z
     # C_m = M_d^-1 C_d, K_m = M_d^-1 K_r, Lambda = C_m - Gamma, Lambda_dot = M_d^-1 C_d_dot.
     L00 = i00 * c00 + i01 * c10 - g0
@@ -210,10 +253,6 @@ def control_law(state: np.ndarray, xi: np.ndarray, xi_dot: np.ndarray, ref: Refe
     Ld11 = i10 * d01 + i11 * d11
     x0, x1 = float(xi[0]), float(xi[1])
     xd0, xd1 = float(xi_dot[0]), float(xi_dot[1])
-    r0, r1 = ref.xi_d.tolist()
-    rd0, rd1 = ref.xi_d_dot.tolist()
-    rdd0, rdd1 = ref.xi_d_ddot.tolist()
-    eta0, eta1 = ref.eta.tolist()
     e0, e1 = x0 - r0, x1 - r1
     ed0, ed1 = xd0 - rd0, xd1 - rd1
     # Residual gain R = K_m - Lambda_dot - Gamma Lambda.
@@ -286,8 +325,9 @@ class AdaptiveController:
         self.w_bar = np.zeros(2)
 
     def step(self, t: float, xi: np.ndarray, xi_dot: np.ndarray,
-             ref: ReferenceSample) -> AdaptiveOutput:
+             ref: ReferenceSample | ReferenceFloats) -> AdaptiveOutput:
         """Advance to time ``t`` (s) and evaluate the law there."""
+        ref = reference_floats(ref)
         dt = 0.0
         if self._t_prev is not None:
             dt = t - self._t_prev
@@ -300,10 +340,10 @@ class AdaptiveController:
         continuous = self.params.z_at_gain_jump == 'continuous'
         if bumpless or continuous:
             lam = lambda_of(ref, self.params.gamma_z)
-            e = (float(xi[0]) - float(ref.xi_d[0]), float(xi[1]) - float(ref.xi_d[1]))
+            e = (float(xi[0]) - ref.r0, float(xi[1]) - ref.r1)
         if bumpless:  # eta_l(0) = -(e_dot + Lambda e): z(0) = 0
-            ed0 = float(xi_dot[0]) - float(ref.xi_d_dot[0])
-            ed1 = float(xi_dot[1]) - float(ref.xi_d_dot[1])
+            ed0 = float(xi_dot[0]) - ref.rd0
+            ed1 = float(xi_dot[1]) - ref.rd1
             self.state[ETA_L] = (-(ed0 + lam[0] * e[0] + lam[1] * e[1]),
                                  -(ed1 + lam[2] * e[0] + lam[3] * e[1]))
         if continuous:

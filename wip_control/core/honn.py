@@ -125,15 +125,45 @@ class HONNBasis:
             raise ValueError(f'honn.input_scale must be {m} positive numbers, '
                              f'got {input_scale!r}')
         self.factor = 1.0 / math.sqrt(l) if normalize else 1.0
-        self._cols = np.arange(m)
+        self._factors = factor_indices(self.exponents)
 
     def __call__(self, z: np.ndarray) -> np.ndarray:
-        """``S(z)``, shape (l,)."""
+        """``S(z)``, shape (l,).
+
+        Neuron ``i`` is ``prod_j t_j^(d_j(i))`` with ``t = tanh(z / input_scale)`` and
+        ``t^e = t^(e-1) t``: the product of its factors ``t_j^e`` with ``e > 0``, multiplied
+        in column order (:func:`factor_indices`), times ``1/sqrt(l)`` when normalised.
+        """
         t = np.tanh(np.asarray(z, dtype=float) / self.input_scale)
-        powers = np.ones((self.max_order + 1, self.m))
-        for k in range(1, self.max_order + 1):
-            powers[k] = powers[k - 1] * t
-        return self.factor * np.prod(powers[self.exponents, self._cols], axis=1)
+        powers = [np.ones(self.m), t]
+        for _ in range(2, self.max_order + 1):
+            powers.append(powers[-1] * t)
+        table = np.concatenate(powers)
+        S = table.take(self._factors[0])
+        for idx in self._factors[1:]:
+            S *= table.take(idx)
+        if self.factor != 1.0:
+            S *= self.factor
+        return S
+
+
+def factor_indices(exponents: np.ndarray) -> list[np.ndarray]:
+    """The factors of each neuron as indices into the flat power table ``[t^0, t^1, ...,
+    t^max_order]`` (each a block of ``m``): ``out[q][i]`` is the ``q``-th factor ``t_j^e``
+    (``e > 0``, in column order ``j``) of neuron ``i``, or ``t^0 = 1`` once its factors are
+    used up. Multiplying the factors in that order gives the product over all six columns
+    bit for bit: the ``e = 0`` factors and the padding are exactly 1.0."""
+    l, m = exponents.shape
+    width = max(1, int((exponents > 0).sum(axis=1).max(initial=0)))
+    out = np.zeros((width, l), dtype=np.intp)  # index 0..m-1: t^0 = 1
+    for i in range(l):
+        q = 0
+        for j in range(m):
+            e = int(exponents[i, j])
+            if e > 0:
+                out[q, i] = e * m + j
+                q += 1
+    return list(out)
 
 
 LAWS = ('paper', 'stabilized')
@@ -422,7 +452,7 @@ class AGICT:
         W_dot = p.gamma_w * (S * gain - p.sigma * W)
         state_dot = np.concatenate([[tilt_rate_d, acc, v_r, x_r_ddot], W_dot])
         return AGICTOutput(tilt_d, tilt_rate_d, acc, x_r, v_r, honn, linear,
-                           float(np.linalg.norm(W)), state_dot)
+                           math.sqrt(float(W.dot(W))), state_dot)
 
     def honn_input(self, state: np.ndarray, desired: DesiredForward, s: float, v: float,
                    tilt: float, tilt_rate: float) -> np.ndarray:
@@ -501,7 +531,7 @@ class AGICT:
         extra = ([j_r] if p.jerk_limited else []) + obs_dot
         state_dot = np.concatenate([[tilt_rate_d, acc, v_r, a_r], W_dot, extra])
         return AGICTOutput(tilt_d, tilt_rate_d, acc, x_r, v_r, honn, linear,
-                           float(np.linalg.norm(W)), state_dot)
+                           math.sqrt(float(W.dot(W))), state_dot)
 
     def _regulated(self, state: np.ndarray, s: float, v: float, tilt: float, tilt_rate: float,
                    a_r: float, j_r: float) -> tuple[np.ndarray, float, list[float]]:

@@ -13,13 +13,14 @@ which is why the lockstep graph reproduces it.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import replace
 import math
 from typing import NamedTuple
 
 import numpy as np
 
-from wip_control.core.adaptive import AdaptiveController, AdaptiveParams
+from wip_control.core.adaptive import AdaptiveController, AdaptiveParams, ReferenceFloats
 from wip_control.core.baseline import BaselineController, BaselineParams
 from wip_control.core.commands import CommandLimiter, CommandShaper
 from wip_control.core.config import (
@@ -156,6 +157,17 @@ def reference_from_array(data: np.ndarray | list[float]) -> tuple[float, Referen
                                         F_eta, eta)
 
 
+def reference_floats_from_array(data: Sequence[float]) -> ReferenceFloats:
+    """What the adaptive law reads of a ``reference_model`` array
+    (:func:`reference_to_array` order), without building the arrays of
+    :func:`reference_from_array`: the controller node's per-message path, the same floats."""
+    if len(data) != REFERENCE_ARRAY_SIZE:
+        raise ValueError(f'reference_model array has {len(data)} elements, '
+                         f'expected {REFERENCE_ARRAY_SIZE}')
+    a = data
+    return ReferenceFloats(a[1], a[4], a[2], a[5], a[3], a[6], *a[7:23], a[25], a[26])
+
+
 class TorqueOutput(NamedTuple):
     """What a controller node publishes for one state (``wheel_torque_cmd`` and
     ``controller_state``)."""
@@ -202,7 +214,8 @@ class AdaptiveTorqueController:
         """Swap the gains at run time (state kept); ``params`` is already validated."""
         self.law.params = params
 
-    def step(self, t: float, meas: Measurement, ref: ReferenceSample) -> TorqueOutput:
+    def step(self, t: float, meas: Measurement,
+             ref: ReferenceSample | ReferenceFloats) -> TorqueOutput:
         b = body_state(meas, self.cfg.geometry)
         out = self.law.step(t, np.array([b.yaw, b.tilt]), np.array([b.omega, b.tilt_rate]), ref)
         w = self.law.w_bar

@@ -54,7 +54,7 @@ from wip_control.core.pairing import Arrival, Pair, StampPairer
 from wip_control.core.stack import (
     AdaptiveTorqueController,
     BaselineTorqueController,
-    reference_from_array,
+    reference_floats_from_array,
     TrajectorySample,
 )
 from wip_control.core.watchdog import InputWatchdog, WatchAction
@@ -238,7 +238,7 @@ class ControllerNode(StackNode):
     def _compute(self, pair: Pair[Measurement, tuple[float, ...]]) -> None:
         t, meas, ref = ns_to_s(pair.stamp_ns), pair.state, pair.reference
         if self.kind == 'adaptive':
-            out = self.core.step(t, meas, reference_from_array(ref)[1])
+            out = self.core.step(t, meas, reference_floats_from_array(ref))
         else:
             out = self.core.step(t, meas, TrajectorySample(*ref))
         answer = (self._torque.encode((out.stamp, out.tau_left, out.tau_right)),

@@ -342,14 +342,15 @@ class PlantNode(StackNode):
     def _publish_state(self) -> None:
         sim, (clock, joints, odom) = self.sim, self._codecs
         t_ns, x = sim.t_ns, sim.state
-        data = (clock.encode(t_ns), joints.encode(t_ns, sim.measurement()),
-                odom.encode(t_ns, x[X], x[Y], x[YAW], x[V], x[OMEGA]))
-        self.state_bytes = data
+        # The chain waits for joint_states: encode and send it first, the rest after.
+        state = joints.encode(t_ns, sim.measurement())
+        tick = clock.encode(t_ns)
         if sim.step_index % self.clock_every == 0 or sim.step_index >= self.steps or \
                 sim.fallen:
-            self.clock_pub.publish(data[0])
-        self.joint_pub.publish(data[1])
-        self.odom_pub.publish(data[2])
+            self.clock_pub.publish(tick)
+        self.joint_pub.publish(state)
+        self.state_bytes = (tick, state, odom.encode(t_ns, x[X], x[Y], x[YAW], x[V], x[OMEGA]))
+        self.odom_pub.publish(self.state_bytes[2])
         self.gate.published(t_ns, time.monotonic())
         if sim.fallen and not self.fell:
             self.fell = True
