@@ -146,6 +146,27 @@ def test_a_reference_must_answer_a_state_and_stay_in_bounds():
                                             p)
 
 
+def test_reference_bound_names_the_first_element_beyond_it_nan_and_inf_included():
+    """The bound check has a fast path for the common case (every element within): a NaN,
+    an infinity or one element just beyond the bound, anywhere and of either sign, still gets
+    the element-by-element reason; the stamp (element 0) is not bounded."""
+    from wip_control.core.gates import beyond_reference_max
+    p = PlausibilityParams(reference_max=10.0)
+    base = [1e9] + [(-1.0) ** i * 0.5 * i for i in range(1, 20)]  # within: |v| <= 9.5
+    assert beyond_reference_max(base, p) is None
+    assert beyond_reference_max([0.0], p) is None  # a stamp alone
+    assert beyond_reference_max([0.0, 10.0, -10.0], p) is None  # the bound itself is within
+    for i in (1, 7, 19):
+        for bad in (10.000001, -10.5, math.inf, -math.inf, math.nan):
+            values = list(base)
+            values[i] = bad
+            reason = beyond_reference_max(values, p)
+            assert reason is not None and reason.startswith(f'element {i} = '), (i, bad, reason)
+    values = list(base)
+    values[3], values[12] = math.nan, 50.0
+    assert beyond_reference_max(values, p).startswith('element 3 = ')  # the first one
+
+
 def test_reference_motion_gate_rejects_a_shifted_copy_of_the_generator_output():
     from wip_control.core.gates import angle_pairs, ReferenceMotionGate
     from wip_control.wire.layouts import TILT_REFERENCE_LAYOUT

@@ -349,14 +349,17 @@ class AdaptiveController:
         if continuous:
             prev = self._lambda_prev
             if prev is not None:
-                jump = tuple(lam[i] - prev[i] - dt * prev[4 + i] for i in range(4))
+                jump = (lam[0] - prev[0] - dt * prev[4], lam[1] - prev[1] - dt * prev[5],
+                        lam[2] - prev[2] - dt * prev[6], lam[3] - prev[3] - dt * prev[7])
                 if any(jump):
                     el = self.state[ETA_L]
                     self.state[ETA_L] = shift_eta_l((float(el[0]), float(el[1])), jump, e)
             self._lambda_prev = lam
         out = control_law(self.state, xi, xi_dot, ref, self.params)
-        if dt > 0.0:
-            self.w_bar = (out.z - self._z_prev) / dt + np.asarray(self.params.gamma_z) * out.z
+        if dt > 0.0:  # (z - z_prev) / dt + Gamma z, element by element
+            (z0, z1), (p0, p1), (g0, g1) = out.z.tolist(), self._z_prev.tolist(), \
+                self.params.gamma_z
+            self.w_bar = np.array([(z0 - p0) / dt + g0 * z0, (z1 - p1) / dt + g1 * z1])
         self._t_prev = t
         self._dot_prev = out.state_dot
         self._z_prev = out.z

@@ -26,6 +26,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 import enum
+import math
 
 from wip_sim.fields import check_fields, HALF_PI, param
 from wip_sim.kinematics import Measurement
@@ -333,7 +334,10 @@ def reference_verdict(t_ns: int, values: Sequence[float], answered_ns: int | Non
 def beyond_reference_max(values: Sequence[float], params: PlausibilityParams) -> str | None:
     """Why a reference array's values are not believable (None: they are), the stamp apart."""
     bound = params.reference_max
-    for i, v in enumerate(values[1:], start=1):
+    rest = values[1:]
+    if max(map(abs, rest), default=0.0) <= bound and math.isfinite(sum(rest)):
+        return None  # the common case at C speed; a NaN makes the sum NaN
+    for i, v in enumerate(rest, start=1):
         if not abs(v) <= bound:
             return f'element {i} = {v:.4g} beyond plausibility.reference_max = {bound:g}'
     return None

@@ -433,7 +433,7 @@ class AGICT:
         p = self.params
         if p.law == 'stabilized':
             return self._stabilized(state, desired, s, v, tilt, tilt_rate)
-        tilt_d, tilt_rate_d, x_r, v_r = state[TILT_D], state[TILT_RATE_D], state[X_R], state[V_R]
+        tilt_d, tilt_rate_d, x_r, v_r = state[:W_START].tolist()  # TILT_D, ..., V_R as floats
         W = state[W_START:]
         S = self.basis(self.honn_input(state, desired, s, v, tilt, tilt_rate))
         honn = float(W @ S)
@@ -497,7 +497,7 @@ class AGICT:
                     tilt: float, tilt_rate: float) -> AGICTOutput:
         """The stabilized law (module docstring): linear term + bounded HONN, limits."""
         p = self.params
-        tilt_d, tilt_rate_d, x_r, v_r = state[TILT_D], state[TILT_RATE_D], state[X_R], state[V_R]
+        tilt_d, tilt_rate_d, x_r, v_r = state[:W_START].tolist()  # TILT_D, ..., V_R as floats
         W = state[W_START:W_START + p.neurons]
         S = self.basis(self.honn_input(state, desired, s, v, tilt, tilt_rate))
         honn = min(max(float(W @ S), -p.honn_limit), p.honn_limit)

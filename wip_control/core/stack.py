@@ -218,11 +218,11 @@ class AdaptiveTorqueController:
              ref: ReferenceSample | ReferenceFloats) -> TorqueOutput:
         b = body_state(meas, self.cfg.geometry)
         out = self.law.step(t, np.array([b.yaw, b.tilt]), np.array([b.omega, b.tilt_rate]), ref)
-        w = self.law.w_bar
+        z0, z1 = out.z.tolist()
+        w0, w1 = self.law.w_bar.tolist()
+        e0, e1 = out.e.tolist()
         return _supervised(t, self.supervisor, self.cfg.geometry, out.tau1, out.tau2, b.tilt,
-                           (float(out.z[0]), float(out.z[1])), (float(w[0]), float(w[1])),
-                           tuple(float(v) for v in out.theta_hat),
-                           (float(out.e[0]), float(out.e[1])))
+                           (z0, z1), (w0, w1), tuple(out.theta_hat.tolist()), (e0, e1))
 
 
 class BaselineTorqueController:

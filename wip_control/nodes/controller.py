@@ -241,9 +241,13 @@ class ControllerNode(StackNode):
             out = self.core.step(t, meas, reference_floats_from_array(ref))
         else:
             out = self.core.step(t, meas, TrajectorySample(*ref))
-        answer = (self._torque.encode((out.stamp, out.tau_left, out.tau_right)),
-                  self._cstate.encode(out), self._effort.encode((out.tau_left, out.tau_right)))
-        self._publish(answer)
+        torque = self._torque.encode((out.stamp, out.tau_left, out.tau_right))
+        self.torque_pub.publish(torque)  # the plant waits for it: first, before the rest
+        answer = (torque, self._cstate.encode(out), self._effort.encode((out.tau_left,
+                                                                          out.tau_right)))
+        self.state_pub.publish(answer[1])
+        if self.effort_pub is not None:
+            self.effort_pub.publish(answer[2])
         self.pairer.answered(pair.stamp_ns, answer)
         was_stale = self.watch.answered(time.monotonic())
         if out.saturated:
