@@ -101,7 +101,8 @@ def run_nodes(nodes: Iterable[StackNode], executor: Any = None,
 
 def _profiler(name: str) -> Callable[[], None] | None:
     """With ``WIP_PROFILE_DIR`` set, profile this process (cProfile) and return the function
-    that writes ``<dir>/<name>.pstats``; a developer's tool (``bench/profile_graph.py``)."""
+    that writes ``<dir>/<name>.pstats``; a developer's tool (README: Executor and performance
+    knobs)."""
     folder = os.environ.get('WIP_PROFILE_DIR')
     if not folder:
         return None
