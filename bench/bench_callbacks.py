@@ -26,7 +26,6 @@ import argparse
 import os
 from pathlib import Path
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -47,21 +46,13 @@ PARTS = ('generator', 'reference', 'controller (state)', 'controller (reference)
 
 
 def record(workdir: Path) -> Path:
-    """Record the paper scenario (5 s at 1 ms, lockstep) and return the bag directory."""
-    bag = workdir / 'bag'
-    cmd = [sys.executable, '-m', 'wip_control.tools.bringup', '--record', str(bag),
-           '--run-dir', str(workdir), '--duration', '5',
-           '--set', 'plant.sim.control_period=0.001']
-    with processes.allocate_domain_id() as lease:
-        env = processes.ros_environment(lease.domain_id)
-        proc = processes.start(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-        try:
-            out = proc.communicate(timeout=600)[0].decode(errors='replace')
-        finally:
-            processes.stop(proc)
-    if proc.returncode != 0:
-        sys.exit(f'recording failed:\n{out[-2000:]}')
-    return bag
+    """Record the paper scenario (5 s at 1 ms, lockstep; ``bench_graph.graph_run``) and return
+    the bag directory."""
+    from bench_graph import graph_run
+    result = graph_run(workdir, 'recorded', 1e-3, 5.0, record=True)
+    if 'error' in result:
+        sys.exit(f'recording failed: {result["error"]}')
+    return workdir / 'recorded' / 'bag'
 
 
 def load(bag: Path) -> dict[str, list[Any]]:

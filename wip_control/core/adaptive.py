@@ -357,8 +357,8 @@ class AdaptiveController:
             self._lambda_prev = lam
         out = control_law(self.state, xi, xi_dot, ref, self.params)
         if dt > 0.0:  # (z - z_prev) / dt + Gamma z, element by element
-            (z0, z1), (p0, p1), (g0, g1) = out.z.tolist(), self._z_prev.tolist(), \
-                self.params.gamma_z
+            (z0, z1), (p0, p1) = out.z.tolist(), self._z_prev.tolist()
+            g0, g1 = self.params.gamma_z
             self.w_bar = np.array([(z0 - p0) / dt + g0 * z0, (z1 - p1) / dt + g1 * z1])
         self._t_prev = t
         self._dot_prev = out.state_dot

@@ -67,7 +67,7 @@ from wip_control.core.config import (
     StackConfig,
     TrajectoryConfig,
 )
-from wip_control.core.honn import AGICT, AGICTParams, HONN_INPUTS, W0_DRAWS
+from wip_control.core.honn import AGICT, AGICTParams, factor_indices, HONN_INPUTS, W0_DRAWS
 from wip_control.core.honn import initial_state as agict_initial_state
 from wip_control.core.metrics import compute_metrics
 from wip_control.core.reference_model import (
@@ -478,16 +478,17 @@ def _lag(target, value, tc, limit):  # type: ignore[no-untyped-def]
 
 def _factor_table(exponents: np.ndarray) -> np.ndarray:
     """Per neuron the non-zero exponents of ``exponents`` (l x 6): row ``[count, j0, e0, j1,
-    e1, ...]``. ``HONNBasis`` multiplies all six ``t_j^e`` in column order; the factors with
-    ``e = 0`` are exactly 1.0, so leaving them out gives the same product, bit for bit."""
+    e1, ...]``, the factors of :func:`wip_control.core.honn.factor_indices` (column order; the
+    factors with ``e = 0`` are exactly 1.0, so leaving them out gives the same product, bit for
+    bit)."""
     l, m = exponents.shape
     out = np.zeros((l, 1 + 2 * m), dtype=np.int64)
-    for i in range(l):
-        nz = [j for j in range(m) if exponents[i, j] != 0]
-        out[i, 0] = len(nz)
-        for q, j in enumerate(nz):
-            out[i, 1 + 2 * q] = j
-            out[i, 2 + 2 * q] = exponents[i, j]
+    for q, idx in enumerate(factor_indices(exponents)):
+        e, j = np.divmod(idx, m)  # index e * m + j; e = 0 is the padding
+        used = e > 0
+        out[used, 0] += 1
+        out[used, 1 + 2 * q] = j[used]
+        out[used, 2 + 2 * q] = e[used]
     return out
 
 

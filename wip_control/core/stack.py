@@ -164,8 +164,8 @@ def reference_floats_from_array(data: Sequence[float]) -> ReferenceFloats:
     if len(data) != REFERENCE_ARRAY_SIZE:
         raise ValueError(f'reference_model array has {len(data)} elements, '
                          f'expected {REFERENCE_ARRAY_SIZE}')
-    a = data
-    return ReferenceFloats(a[1], a[4], a[2], a[5], a[3], a[6], *a[7:23], a[25], a[26])
+    return ReferenceFloats(data[1], data[4], data[2], data[5], data[3], data[6], *data[7:23],
+                           data[25], data[26])
 
 
 class TorqueOutput(NamedTuple):

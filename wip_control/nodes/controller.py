@@ -231,6 +231,10 @@ class ControllerNode(StackNode):
 
     def _publish(self, answer: Answer) -> None:
         self.torque_pub.publish(answer[0])
+        self._publish_rest(answer)
+
+    def _publish_rest(self, answer: Answer) -> None:
+        """What follows the torque: ``controller_state`` and the bare efforts."""
         self.state_pub.publish(answer[1])
         if self.effort_pub is not None:
             self.effort_pub.publish(answer[2])
@@ -245,9 +249,7 @@ class ControllerNode(StackNode):
         self.torque_pub.publish(torque)  # the plant waits for it: first, before the rest
         answer = (torque, self._cstate.encode(out), self._effort.encode((out.tau_left,
                                                                           out.tau_right)))
-        self.state_pub.publish(answer[1])
-        if self.effort_pub is not None:
-            self.effort_pub.publish(answer[2])
+        self._publish_rest(answer)
         self.pairer.answered(pair.stamp_ns, answer)
         was_stale = self.watch.answered(time.monotonic())
         if out.saturated:
