@@ -286,8 +286,9 @@ class NodeParameters:
         node.add_post_set_parameters_callback(self._apply)
 
     def flat(self) -> dict[str, Any]:
-        """Current dotted config values as plain Python values."""
-        return {s.name: to_python(self.node.get_parameter(s.name).value) for s in self.specs}
+        """Current dotted config values as plain Python values (an uninitialised empty list
+        reads as its default, see :meth:`value`)."""
+        return {s.name: self.value(s.name) for s in self.specs}
 
     def value(self, name: str) -> Any:
         """Current value of a (node-level or config) parameter.
