@@ -287,10 +287,51 @@ def test_sigterm_closes_a_valid_bag_with_run_parameters_and_diagnostics(
     assert custom['wip_control.git_commit']  # a sha, or 'unknown (...)' outside a checkout
 
 
+def _call_trigger(ros_env: dict[str, str], service: str, tmp_path: Path) -> dict:
+    out = tmp_path / 'trigger.json'
+    result = subprocess.run([sys.executable, str(HERE.parent / 'ros' / 'call_trigger.py'),
+                             service, str(out), '--timeout', str(START_TIMEOUT)],
+                            env=ros_env, capture_output=True, text=True, timeout=120,
+                            check=False)
+    assert result.returncode == 0, result.stderr
+    return json.loads(out.read_text())
+
+
+def test_deferred_topic_is_subscribed_on_the_service_call_and_then_recorded_whole(
+        processes, python_module, ros_env, tmp_path):
+    joints = layouts.resolve(layouts.JOINT_STATES, NS)
+    early = [t for t in STACK_TOPICS if t != joints]
+    recorder, bag, ready = start_recorder(processes, python_module, tmp_path, 'rec',
+                                          topics_param(STACK_TOPICS),
+                                          f'deferred_topics:=[{joints}]')
+    publisher, _ = run_publisher(processes, tmp_path, 'pub', ready, '--mode', 'script',
+                                 '--count', '60', wait_done=False)
+    # The publisher's other topics match; joint_states has no reader: nothing is sent yet.
+    wait_for(lambda: recording_with_publishers(ready, early), START_TIMEOUT,
+             'the early topics matched')
+    assert joints not in read_ready_file(ready)['topics']
+    assert 'matched' not in publisher.output()
+    assert _call_trigger(ros_env, '/wip/recorder/subscribe_deferred', tmp_path) == {
+        'success': True, 'message': 'subscribed to 1 deferred topics'}
+    wait_for(lambda: 'done' in publisher.output(), 120, 'the publisher to finish')
+    assert _call_trigger(ros_env, '/wip/recorder/subscribe_deferred', tmp_path) == {
+        'success': True, 'message': 'no deferred topics left'}
+    stop_clean(processes, 'rec')
+    sent = read_log(tmp_path / 'pub.jsonl')
+    with BagReader(bag) as reader:
+        recorded = list(reader.messages(STACK_TOPICS))
+    for topic in STACK_TOPICS:  # every message sent, in order: 20 each
+        assert [m.sequence for m in recorded if m.topic == topic] == list(range(1, 21)), topic
+        assert sum(r['topic'] == topic for r in sent) == 20
+    assert 'subscribed to the deferred topics' in recorder.errors() + recorder.output()
+
+
 @pytest.mark.parametrize(('param', 'message'), [
     ('flush_period:=0.5', 'flush_period out of range'),
     ('run_parameters_file:=/no/such/file.yaml', 'run_parameters_file: cannot read'),
     ('topics:=[bad topic]', 'invalid topic name'),
+    ('deferred_topics:=[/wip/not_recorded]',
+     'deferred_topics: /wip/not_recorded is not one of the recorded topics'),
 ])
 def test_bad_recorder_parameters_fail_at_start_naming_the_parameter(
         ros_env, python_module, tmp_path, param, message):

@@ -31,7 +31,8 @@ def test_recorder_parameters_keep_their_names_defaults_and_kinds():
     specs = {s.name: s for s in parameter_specs(RecorderConfig(topics=default_topics('/wip')))}
     assert list(specs) == ['output', 'topics', 'all_topics', 'flush_period', 'queue_depth',
                            'run_parameters_file', 'ready_file', 'graph_period',
-                           'diagnostics_period', 'batch_period']
+                           'diagnostics_period', 'batch_period', 'deferred_topics']
+    assert specs['deferred_topics'].kind == 'str_list' and specs['deferred_topics'].default == []
     assert specs['topics'].kind == 'str_list' and '/wip/joint_states' in specs['topics'].default
     assert '/clock' in specs['topics'].default
     assert specs['flush_period'].default == 0.05 and specs['queue_depth'].default == 1000
@@ -46,6 +47,7 @@ def test_recorder_parameters_keep_their_names_defaults_and_kinds():
     ({'graph_period': 0.0}, r'graph_period must be finite and > 0'),
     ({'topics': ['bad topic']}, "topics: invalid topic name 'bad topic'"),
     ({'topics': [1]}, 'topics: expected a list of strings'),
+    ({'deferred_topics': ['']}, "deferred_topics: invalid topic name ''"),
     ({'flush': 0.1}, "unknown parameter 'recorder.flush'"),
 ])
 def test_bad_recorder_parameters_are_rejected_naming_the_parameter(flat, match):

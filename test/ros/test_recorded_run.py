@@ -31,6 +31,10 @@ def test_recorded_paper_run_is_complete_and_its_figures_and_metrics_match(run_br
     code, out, run_dir = run_bringup('--config', str(PAPER))
     assert code == 0, out
     bag = run_dir / 'bag'
+    # bringup deferred the chain's topics until the nodes had matched (and lost none, below).
+    log = (run_dir / 'logs' / 'recorder.err').read_text()
+    assert 'deferred until ~/subscribe_deferred' in log and \
+        'subscribed to the deferred topics' in log, log[-2000:]
     cfg = load_config(PAPER)
     steps = cfg.plant.sim.steps
     expected = np.arange(steps + 1) * cfg.plant.sim.period_ns

@@ -58,6 +58,15 @@ class RecorderConfig:
         Seconds between graph checks (pending topic types, matched publishers, QoS).
     diagnostics_period : float
         Seconds between ``/diagnostics`` messages.
+    deferred_topics : list of str
+        Topics of ``topics`` (same spelling rules) that the recorder subscribes to only when
+        its ``~/subscribe_deferred`` service (``std_srvs/Trigger``) is called, not at start.
+        Why: a DDS writer serves its matched readers in the order they matched, so a recorder
+        subscribed before the stack's nodes is served first on every publish, ahead of the
+        node that waits for the message. ``wip-bringup`` defers the chain's per-step topics
+        (:data:`wip_control.wire.layouts.CHAIN_TOPICS`), which nobody publishes before the
+        plant starts, and calls the service once the nodes have matched one another, before
+        the start. Empty: everything is subscribed at start (``ros2 bag record``'s way).
     batch_period : float
         Seconds the recorder waits after a message woke it before it takes what the
         subscriptions hold: the messages of that interval are taken in one batch, so a 1 kHz
@@ -77,12 +86,14 @@ class RecorderConfig:
     graph_period: float = param(0.2, unit='s', lo=0.0, lo_open=True)
     diagnostics_period: float = param(1.0, unit='s', lo=0.0, lo_open=True)
     batch_period: float = param(0.005, unit='s', lo=0.0, hi=0.05)
+    deferred_topics: tuple[str, ...] = param((), unit='', kind='str_list')
 
     def __post_init__(self) -> None:
         check_fields(self, '')
-        for topic in self.topics:
-            if not topic or ' ' in topic:
-                raise ValueError(f'topics: invalid topic name {topic!r}')
+        for field in ('topics', 'deferred_topics'):
+            for topic in getattr(self, field):
+                if not topic or ' ' in topic:
+                    raise ValueError(f'{field}: invalid topic name {topic!r}')
 
 
 def default_topics(namespace: str) -> tuple[str, ...]:

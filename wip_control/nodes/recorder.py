@@ -52,6 +52,12 @@ complete chunk (recoverable with ``wip-bag recover BAG --out DIR``), reports the
 log, its ready file (state ``failed``) and exit report, keeps taking (and dropping) messages so
 no publisher is held up, and exits with status 1 when stopped.
 
+Deferred topics: the topics of parameter ``deferred_topics`` are subscribed only when the
+``~/subscribe_deferred`` service (``std_srvs/Trigger``) is called. A DDS writer serves its
+matched readers in the order they matched; ``wip-bringup`` defers the chain's per-step topics
+until the nodes have matched one another, so on every publish the node that waits for the
+message is served before the recorder (see ``RecorderConfig``).
+
 Readiness: parameter ``ready_file`` (see :mod:`wip_control.bag.ready`).
 Shutdown: on SIGINT/SIGTERM the recorder takes what its subscriptions still hold, then closes
 the bag cleanly (summary, statistics, ``metadata.yaml``) and prints the per-topic counts.
@@ -78,6 +84,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
 from rclpy.utilities import remove_ros_args
+from std_srvs.srv import Trigger
 
 from wip_control.bag import bookkeeping as books
 from wip_control.bag.metadata import BagError
@@ -130,6 +137,7 @@ class RecorderNode(Node):
                                      start_parameter_services=False, enable_rosout=False)
         self._topics: dict[str, _Topic] = {}
         self._pending: dict[str, None] = {}  # requested topics of unknown type (ordered set)
+        self._deferred: dict[str, None] = {}  # subscribed on ~/subscribe_deferred (ordered set)
         self._clock_only: Subscription | None = None
         self._receive_clock = books.ReceiveClock()
         self._wait_set: object | None = None
@@ -149,9 +157,12 @@ class RecorderNode(Node):
         self._writer = BagWriter(self.bag_path, custom_data=self._custom)
         try:
             self._writer.add_metadata(RUN_METADATA_RECORD, self._custom)
-            requested = self.config.topics or default_topics(ns)
-            for topic in requested:
-                name = self.resolve_topic_name(topic)
+            requested = [self.resolve_topic_name(t)
+                         for t in self.config.topics or default_topics(ns)]
+            self._deferred = self._deferred_topics(requested)
+            for name in requested:
+                if name in self._deferred:
+                    continue
                 msg_type = self._known.get(name)
                 if msg_type is None:
                     self._pending[name] = None
@@ -166,14 +177,50 @@ class RecorderNode(Node):
             self._writer.abandon()
             raise
         self._rebuild_wait_set()
+        self._deferred_service = self.create_service(
+            Trigger, '~/subscribe_deferred', self._on_subscribe_deferred)
         self._write_ready('recording')
         self.get_logger().info(
             f'recording {len(self._topics)} topics to {self.bag_path} '
             f'(flush every {self.config.flush_period} s, queue {self.config.queue_depth}, '
             f'{"sim" if self._use_sim_time else "system"} time)'
-            + (f'; waiting for the type of {list(self._pending)}' if self._pending else ''))
+            + (f'; waiting for the type of {list(self._pending)}' if self._pending else '')
+            + (f'; {list(self._deferred)} deferred until ~/subscribe_deferred'
+               if self._deferred else ''))
 
     # -- subscriptions -----------------------------------------------------------------------
+    def _deferred_topics(self, requested: list[str]) -> dict[str, None]:
+        """The resolved ``deferred_topics`` (an ordered set); each must be recorded."""
+        deferred: dict[str, None] = {}
+        for topic in self.config.deferred_topics:
+            name = self.resolve_topic_name(topic)
+            if name not in requested and not self.config.all_topics:
+                raise StartupError(f'deferred_topics: {name} is not one of the recorded '
+                                   f'topics ({", ".join(requested)})')
+            deferred[name] = None
+        return deferred
+
+    def _on_subscribe_deferred(self, request: Trigger.Request,
+                               response: Trigger.Response) -> Trigger.Response:
+        """``~/subscribe_deferred``: subscribe to the deferred topics now (once; a second call
+        succeeds with nothing left to do)."""
+        names, self._deferred = list(self._deferred), {}
+        for name in names:
+            msg_type = self._known.get(name)
+            if msg_type is None:
+                self._pending[name] = None
+            else:
+                self._subscribe(name, msg_type, reliable=True)
+        if names:
+            self._check_graph()
+            self._rebuild_wait_set()
+            self._write_ready('recording')
+            self.get_logger().info(f'subscribed to the deferred topics {names}')
+        response.success = True
+        response.message = (f'subscribed to {len(names)} deferred topics' if names
+                            else 'no deferred topics left')
+        return response
+
     def _qos(self, *, reliable: bool) -> QoSProfile:
         # Reliable so no sample is dropped on the way; volatile so any publisher matches (it
         # misses only history a transient-local publisher would replay); deep, to ride out
@@ -396,7 +443,8 @@ class RecorderNode(Node):
         changed = False
         if self.config.all_topics:  # -a: every (not hidden) topic the graph shows
             for name, _ in self.get_topic_names_and_types():
-                if name not in self._topics and not is_hidden_topic(name):
+                if name not in self._topics and name not in self._deferred and \
+                        not is_hidden_topic(name):
                     self._pending.setdefault(name, None)
         if self._pending:
             graph = dict(self.get_topic_names_and_types())
@@ -492,6 +540,10 @@ class RecorderNode(Node):
         if self._closed:
             return
         self._closed = True
+        if self._deferred:
+            self.get_logger().warning(f'never subscribed to the deferred topics '
+                                      f'{list(self._deferred)} (~/subscribe_deferred was not '
+                                      f'called): they are not in the bag')
         self._report_loss()
         if self.write_error is None:
             try:
@@ -524,8 +576,8 @@ ones in the node namespace, /wip unless -r __ns:=...) into ./rosbag2_YYYY_MM_DD-
 
 ROS arguments: -r __ns:=/NS (the namespace of the default topics), -p NAME:=VALUE for the
 parameters output, topics, all_topics, flush_period, queue_depth, ready_file,
-run_parameters_file, graph_period, diagnostics_period, batch_period (ros2 param describe
-/wip/recorder NAME).
+run_parameters_file, graph_period, diagnostics_period, batch_period, deferred_topics (ros2
+param describe /wip/recorder NAME); service ~/subscribe_deferred (std_srvs/Trigger).
 """.format(topics=' '.join(layouts.TOPIC_TYPES))
 
 

@@ -47,6 +47,7 @@ from wip_control.tools import graph, processes
 from wip_control.tools.cpuload import process_cpu_seconds
 from wip_control.wire import cdr
 from wip_control.wire.layouts import (
+    CHAIN_TOPICS,
     CONTROLLER_STATE,
     DEFAULT_NAMESPACE,
     JOINT_STATES,
@@ -556,6 +557,12 @@ class _Run:
         return [name for v in self.vehicles
                 for name in [resolve(t, v.ns) for t in topics] + [v.clock]]
 
+    def _deferred_topics(self) -> list[str]:
+        """The recorded chain topics (``layouts.CHAIN_TOPICS``) of every vehicle."""
+        recorded = set(self._recorder_topics()) if len(self.vehicles) > 1 else None
+        return [name for v in self.vehicles for name in (resolve(t, v.ns) for t in CHAIN_TOPICS)
+                if recorded is None or name in recorded]
+
     # -- stages --
     def start_processes(self, params: Path) -> None:
         if self.bag is not None:
@@ -572,6 +579,9 @@ class _Run:
             else:  # no one sim time for N vehicles: log times on the system clock
                 ros_args += ['-p', 'use_sim_time:=false', '-p',
                              f'topics:={json.dumps(self._recorder_topics() + ["/diagnostics"])}']
+            # The chain's per-step topics: subscribed once the nodes matched one another
+            # (wait_ready), so each writer serves the node that waits for it before the recorder.
+            ros_args += ['-p', f'deferred_topics:={json.dumps(self._deferred_topics())}']
             self.group.start('recorder', graph.command('recorder', ros_args))
             self._wait(lambda: (read_ready_file(self.ready_file) or {}).get('state')
                        == 'recording', 30.0, 'the recorder to open its bag')
@@ -617,9 +627,14 @@ class _Run:
                                                  self._recorder_topics()) is not None
             return True
 
+        timeout = max(v.cfg.plant.start_timeout for v in self.vehicles)
         try:
-            self._wait(everything_ready, max(v.cfg.plant.start_timeout for v in self.vehicles),
-                       'every node to be ready')
+            if self.bag is not None:
+                # The nodes first, among themselves; then the recorder's chain topics.
+                self._wait(lambda: all(self._vehicle_ready(v) for v in self.vehicles),
+                           timeout, 'every node to be ready')
+                self._subscribe_deferred()
+            self._wait(everything_ready, timeout, 'every node to be ready')
         except BringupError as exc:
             if 'timed out' not in str(exc):
                 raise
@@ -640,6 +655,14 @@ class _Run:
                         detail.append(f'{f} has not matched every subscriber of '
                                       + ', '.join(collector.unmatched(f)))
             raise BringupError(f'{exc}: ' + '; '.join(detail)) from None
+
+    def _subscribe_deferred(self) -> None:
+        collector = self.vehicles[0].collector
+        assert collector is not None
+        service = f'{collector.recorder_fqn}/subscribe_deferred'
+        ok, message = collector.call_trigger(service, 10.0)
+        if not ok:
+            raise BringupError(f'{service} failed: {message}')
 
     def run_until_end(self) -> None:
         for v in self.vehicles:

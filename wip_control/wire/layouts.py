@@ -145,6 +145,12 @@ TOPIC_TYPES: dict[str, str] = {
     PARAMETER_EVENTS: 'rcl_interfaces/msg/ParameterEvent',
 }
 
+#: The lockstep chain's per-step topics: published once per control step, and only after the
+#: plant has started (so a recorder may subscribe to them late without losing one; see the
+#: recorder's ``deferred_topics``).
+CHAIN_TOPICS: tuple[str, ...] = (JOINT_STATES, ODOM, TILT_REFERENCE, REFERENCE_MODEL,
+                                 WHEEL_TORQUE_CMD, CONTROLLER_STATE)
+
 
 def resolve(topic: str, namespace: str = DEFAULT_NAMESPACE) -> str:
     """Absolute name of ``topic`` in ``namespace`` (absolute names are returned unchanged)."""
