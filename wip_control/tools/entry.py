@@ -52,6 +52,16 @@ def _interrupt(signum: int, frame: Any) -> None:
     raise KeyboardInterrupt
 
 
+def _unraisable(unraisable: Any) -> None:
+    """``sys.unraisablehook`` while a node starts: our own interrupt, raised where Python
+    cannot propagate it (a weakref callback of importlib's module locks, a ``__del__``), is a
+    stop, not an error to print; :func:`run` sees :attr:`_Interrupted.seen` after the import.
+    Anything else goes to Python's default hook."""
+    if isinstance(unraisable.exc_value, KeyboardInterrupt) and _Interrupted.seen:
+        return
+    sys.__unraisablehook__(unraisable)
+
+
 def ignore_stop_signals() -> None:
     """SIGINT and SIGTERM are ignored from now on (the process is ending anyway).
 
@@ -68,6 +78,7 @@ def run(target: str, argv: Sequence[str] | None = None) -> int:
 
     ``argv`` replaces ``sys.argv`` (the node's ROS arguments) when given.
     """
+    sys.unraisablehook = _unraisable
     for sig in (signal.SIGINT, signal.SIGTERM):
         set_signal_handler(sig, _interrupt)
     if argv is not None:

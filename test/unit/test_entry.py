@@ -1,0 +1,77 @@
+"""The executables' entry (``wip_control.tools.entry``): an interrupt while a node starts is a
+quiet stop, also when Python cannot propagate it where it lands.
+
+A stop signal that arrives while a node's modules are imported makes the handler raise
+``KeyboardInterrupt`` wherever the interpreter is. Inside a weakref callback (importlib's
+module locks have one) Python cannot propagate it: it prints "Exception ignored in ..." with a
+traceback and goes on importing. The victim module below lands the signal in such a callback
+on purpose; the control run shows that without the entry's hook the text is printed.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+import subprocess
+import sys
+import textwrap
+
+REPO = Path(__file__).resolve().parents[2]
+
+VICTIM = textwrap.dedent("""
+    import os, signal, weakref
+
+    class Thing:
+        pass
+
+    thing = Thing()
+    # The signal arrives inside the callback: the handler's KeyboardInterrupt is unraisable.
+    ref = weakref.ref(thing, lambda _: os.kill(os.getpid(), signal.SIGINT))
+    del thing
+    print('import went on', flush=True)
+
+    def main():
+        print('main ran', flush=True)
+        return 3
+""")
+
+
+def _run(tmp_path: Path, code: str) -> subprocess.CompletedProcess[str]:
+    (tmp_path / 'victim.py').write_text(VICTIM)
+    prelude = f'import sys; sys.path[:0] = [{str(tmp_path)!r}, {str(REPO)!r}]\n'
+    return subprocess.run([sys.executable, '-c', prelude + code], capture_output=True,
+                          text=True, timeout=60, check=False)
+
+
+def test_an_interrupt_python_cannot_raise_during_the_import_is_a_quiet_stop(tmp_path):
+    control = _run(tmp_path, textwrap.dedent("""
+        import signal
+        def handler(signum, frame):
+            raise KeyboardInterrupt
+        signal.signal(signal.SIGINT, handler)
+        import victim
+    """))
+    assert 'Exception ignored' in control.stderr and 'KeyboardInterrupt' in control.stderr
+    assert 'import went on' in control.stdout  # the scenario is real: the import continues
+
+    result = _run(tmp_path, textwrap.dedent("""
+        from wip_control.tools.entry import run
+        sys.exit(run('victim:main'))
+    """))
+    assert result.returncode == 0, result
+    assert result.stderr == '', result.stderr
+    assert 'import went on' in result.stdout and 'main ran' not in result.stdout
+
+
+def test_other_unraisable_errors_still_reach_python_s_default_hook(tmp_path):
+    result = _run(tmp_path, textwrap.dedent("""
+        import weakref
+        from wip_control.tools import entry
+        class Thing:
+            pass
+        sys.unraisablehook = entry._unraisable
+        entry._Interrupted.seen = True
+        obj = Thing()
+        ref = weakref.ref(obj, lambda _: 1 / 0)
+        del obj
+    """))
+    assert 'Exception ignored' in result.stderr and 'ZeroDivisionError' in result.stderr
