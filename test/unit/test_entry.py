@@ -75,3 +75,19 @@ def test_other_unraisable_errors_still_reach_python_s_default_hook(tmp_path):
         del obj
     """))
     assert 'Exception ignored' in result.stderr and 'ZeroDivisionError' in result.stderr
+
+
+def test_a_stop_signal_ignored_after_a_race_is_not_reported_other_os_errors_are(monkeypatch):
+    """CPython reports a SIGINT/SIGTERM handled after its handler became SIG_IGN as an
+    unraisable ``OSError`` (seen in CI during a stop under launch); the hook drops exactly
+    that, for those two signals, and hands everything else to Python's default hook."""
+    from types import SimpleNamespace
+
+    from wip_control.tools import entry
+    passed: list[str] = []
+    monkeypatch.setattr(sys, '__unraisablehook__', lambda u: passed.append(str(u.exc_value)))
+    texts = ['Signal 2 ignored due to race condition', 'Signal 15 ignored due to race condition',
+             'Signal 10 ignored due to race condition', 'No space left on device']
+    for text in texts:
+        entry._unraisable(SimpleNamespace(exc_value=OSError(text)))
+    assert passed == texts[2:]

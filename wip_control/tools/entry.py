@@ -52,12 +52,29 @@ def _interrupt(signum: int, frame: Any) -> None:
     raise KeyboardInterrupt
 
 
+#: What CPython reports (as an unraisable ``OSError``) for a stop signal that arrived while a
+#: Python handler was set and is handled after the handler became ``SIG_IGN``: the second
+#: SIGINT/SIGTERM of a stop (the group's and the one launch forwards), which is ignored on
+#: purpose (:func:`ignore_stop_signals`).
+IGNORED_SIGNAL_RACE = frozenset(f'Signal {int(s)} ignored due to race condition'
+                                for s in (signal.SIGINT, signal.SIGTERM))
+
+
 def _unraisable(unraisable: Any) -> None:
-    """``sys.unraisablehook`` while a node starts: our own interrupt, raised where Python
-    cannot propagate it (a weakref callback of importlib's module locks, a ``__del__``), is a
-    stop, not an error to print; :func:`run` sees :attr:`_Interrupted.seen` after the import.
-    Anything else goes to Python's default hook."""
-    if isinstance(unraisable.exc_value, KeyboardInterrupt) and _Interrupted.seen:
+    """``sys.unraisablehook`` of a node's process (set by :func:`run`).
+
+    * Our own interrupt, raised where Python cannot propagate it (a weakref callback of
+      importlib's module locks, a ``__del__``), is a stop, not an error to print; :func:`run`
+      sees :attr:`_Interrupted.seen` after the import.
+    * A stop signal that raced with its handler's reset to ``SIG_IGN`` was meant to be
+      ignored (:data:`IGNORED_SIGNAL_RACE`).
+
+    Anything else goes to Python's default hook.
+    """
+    exc = unraisable.exc_value
+    if isinstance(exc, KeyboardInterrupt) and _Interrupted.seen:
+        return
+    if isinstance(exc, OSError) and str(exc) in IGNORED_SIGNAL_RACE:
         return
     sys.__unraisablehook__(unraisable)
 
