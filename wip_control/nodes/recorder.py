@@ -161,13 +161,8 @@ class RecorderNode(Node):
                          for t in self.config.topics or default_topics(ns)]
             self._deferred = self._deferred_topics(requested)
             for name in requested:
-                if name in self._deferred:
-                    continue
-                msg_type = self._known.get(name)
-                if msg_type is None:
-                    self._pending[name] = None
-                else:
-                    self._subscribe(name, msg_type, reliable=True)
+                if name not in self._deferred:
+                    self._request(name)
             if self._use_sim_time and '/clock' not in self._topics:
                 self._clock_only = self._io.create_subscription(
                     import_message_type(books.CLOCK_TYPE), '/clock', _ignore,
@@ -189,6 +184,15 @@ class RecorderNode(Node):
                if self._deferred else ''))
 
     # -- subscriptions -----------------------------------------------------------------------
+    def _request(self, name: str) -> None:
+        """Record topic ``name``: subscribe now if its type is known, else wait for the graph
+        to show it (pending)."""
+        msg_type = self._known.get(name)
+        if msg_type is None:
+            self._pending[name] = None
+        else:
+            self._subscribe(name, msg_type, reliable=True)
+
     def _deferred_topics(self, requested: list[str]) -> dict[str, None]:
         """The resolved ``deferred_topics`` (an ordered set); each must be recorded."""
         deferred: dict[str, None] = {}
@@ -206,11 +210,7 @@ class RecorderNode(Node):
         succeeds with nothing left to do)."""
         names, self._deferred = list(self._deferred), {}
         for name in names:
-            msg_type = self._known.get(name)
-            if msg_type is None:
-                self._pending[name] = None
-            else:
-                self._subscribe(name, msg_type, reliable=True)
+            self._request(name)
         if names:
             self._check_graph()
             self._rebuild_wait_set()
