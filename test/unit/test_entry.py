@@ -91,3 +91,52 @@ def test_a_stop_signal_ignored_after_a_race_is_not_reported_other_os_errors_are(
     for text in texts:
         entry._unraisable(SimpleNamespace(exc_value=OSError(text)))
     assert passed == texts[2:]
+
+
+BLAS_VICTIM = textwrap.dedent("""
+    import os
+    import numpy
+    import scipy.linalg
+
+    def main():
+        # the interpreter's own threads are the main one only: what else runs came with BLAS
+        print(os.environ.get('OPENBLAS_NUM_THREADS'), len(os.listdir('/proc/self/task')))
+        return 0
+""")
+
+
+def _blas_run(tmp_path: Path, code: str, **env: str) -> tuple[str, int]:
+    import os
+    (tmp_path / 'blas_victim.py').write_text(BLAS_VICTIM)
+    prelude = f'import sys; sys.path[:0] = [{str(tmp_path)!r}, {str(REPO)!r}]\n'
+    clean = {k: v for k, v in os.environ.items()
+             if k not in ('OPENBLAS_NUM_THREADS', 'GOTO_NUM_THREADS', 'OMP_NUM_THREADS')}
+    result = subprocess.run([sys.executable, '-c', prelude + code], capture_output=True,
+                            text=True, timeout=60, check=False, env={**clean, **env})
+    assert result.returncode == 0, result
+    value, threads = result.stdout.split()
+    return value, int(threads)
+
+
+def test_a_node_s_process_imports_blas_with_one_thread_unless_the_user_chose(tmp_path):
+    """The entry sets ``OPENBLAS_NUM_THREADS=1`` before the node's import: NumPy and SciPy then
+    start no worker threads (each spins ~0.1 s of CPU after it starts). A count the user set
+    in any of the variables OpenBLAS reads is kept."""
+    import os
+    under_entry = 'from wip_control.tools.entry import run\nsys.exit(run("blas_victim:main"))'
+    plain = 'import blas_victim\nsys.exit(blas_victim.main())'
+    assert _blas_run(tmp_path, under_entry) == ('1', 1)
+    if (os.cpu_count() or 1) > 1:  # the control: without the entry, workers start
+        value, threads = _blas_run(tmp_path, plain)
+        assert value == 'None' and threads > 1
+        assert _blas_run(tmp_path, under_entry, OPENBLAS_NUM_THREADS='2')[1] > 1
+    assert _blas_run(tmp_path, under_entry, OMP_NUM_THREADS='3')[0] == 'None'
+
+
+def test_single_thread_blas_sets_the_count_only_where_none_is_set():
+    from wip_control.tools.entry import BLAS_THREAD_VARIABLES, single_thread_blas
+    env: dict[str, str] = {}
+    assert single_thread_blas(env) and env == {'OPENBLAS_NUM_THREADS': '1'}
+    for name in BLAS_THREAD_VARIABLES:
+        env = {name: '4'}
+        assert not single_thread_blas(env) and env == {name: '4'}

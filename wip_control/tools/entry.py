@@ -19,6 +19,13 @@ module, which imports nothing heavy at module level:
   the process is gone (a late forwarded SIGINT would otherwise raise, or kill the process
   during the interpreter's exit).
 
+Before the node's module is imported, OpenBLAS (NumPy's and SciPy's) is told to use one
+thread (:func:`single_thread_blas`), unless the environment already says how many. The nodes'
+matrices are 2x2 to 8x8, far below the size where OpenBLAS would split work; but each library
+starts one worker per further core at import, and a new worker spins (busy-waits for work)
+for about 0.1 s before it sleeps. Measured here (2 cores): ``import numpy, scipy.linalg``
+took 0.67 s of CPU with the workers and 0.47 s without, in every node process of a start.
+
 ``python -m wip_control.tools.entry <executable> [args]`` runs one executable the same way
 (what :func:`wip_control.tools.graph.command` and bringup start). ``from
 wip_control.tools.entry import plant`` gives the console-script function of ``plant``.
@@ -90,11 +97,26 @@ def ignore_stop_signals() -> None:
         set_signal_handler(sig, signal.SIG_IGN)
 
 
+#: The variables OpenBLAS reads for its thread count, in its order of precedence; any one set
+#: means the user chose, and :func:`single_thread_blas` leaves the count alone.
+BLAS_THREAD_VARIABLES = ('OPENBLAS_NUM_THREADS', 'GOTO_NUM_THREADS', 'OMP_NUM_THREADS')
+
+
+def single_thread_blas(environ: Any = os.environ) -> bool:
+    """Set ``OPENBLAS_NUM_THREADS=1`` unless one of :data:`BLAS_THREAD_VARIABLES` is set;
+    whether it set it. Only effective before NumPy is imported."""
+    if any(name in environ for name in BLAS_THREAD_VARIABLES):
+        return False
+    environ['OPENBLAS_NUM_THREADS'] = '1'
+    return True
+
+
 def run(target: str, argv: Sequence[str] | None = None) -> int:
     """Import ``module:function`` ``target`` and return ``function()`` as the exit status.
 
     ``argv`` replaces ``sys.argv`` (the node's ROS arguments) when given.
     """
+    single_thread_blas()
     sys.unraisablehook = _unraisable
     for sig in (signal.SIGINT, signal.SIGTERM):
         set_signal_handler(sig, _interrupt)
