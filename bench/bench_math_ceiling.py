@@ -50,7 +50,8 @@ SITECUSTOMIZE = textwrap.dedent("""
     import os
     import pickle
 
-    os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')  # as the entry would, before numpy
+    from wip_control.tools.entry import single_thread_blas
+    single_thread_blas()  # as the entry does, before NumPy is imported
     from wip_control.core import stack
 
     with open(os.environ['WIP_BENCH_ANSWERS'], 'rb') as f:
@@ -71,24 +72,22 @@ SITECUSTOMIZE = textwrap.dedent("""
 """)
 
 
-def _arrays(bag: Path, name: str) -> list[tuple[float, ...]]:
-    from rclpy.serialization import deserialize_message
-    from std_msgs.msg import Float64MultiArray
-    topic = layouts.resolve(name, NS)
-    return [tuple(deserialize_message(m.data, Float64MultiArray).data)
-            for m in BagReader(str(bag)).messages([topic])]
-
-
 def _joint_states(bag: Path) -> list[bytes]:
     return [m.data for m in BagReader(str(bag)).messages([layouts.resolve(
         layouts.JOINT_STATES, NS)])]
 
 
 def answers(bag: Path) -> tuple[dict, dict, dict]:
-    """The recorded outputs of the three cores, by stamp (s, as the cores get it)."""
-    traj = {v[0]: v for v in _arrays(bag, layouts.TILT_REFERENCE)}
-    ref = {v[0]: v for v in _arrays(bag, layouts.REFERENCE_MODEL)}
-    torque = {v[0]: v for v in _arrays(bag, layouts.CONTROLLER_STATE)}
+    """The recorded outputs of the three cores, by stamp (s, as the cores get it): the
+    generator's, the reference model's and the controller's arrays, read in one pass."""
+    from rclpy.serialization import deserialize_message
+    from std_msgs.msg import Float64MultiArray
+    names = (layouts.TILT_REFERENCE, layouts.REFERENCE_MODEL, layouts.CONTROLLER_STATE)
+    tables: dict[str, dict] = {layouts.resolve(n, NS): {} for n in names}
+    for m in BagReader(str(bag)).messages(list(tables)):
+        values = tuple(deserialize_message(m.data, Float64MultiArray).data)
+        tables[m.topic][values[0]] = values
+    traj, ref, torque = tables.values()
     return traj, ref, torque
 
 

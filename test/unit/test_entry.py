@@ -10,6 +10,7 @@ on purpose; the control run shows that without the entry's hook the text is prin
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 import subprocess
 import sys
@@ -106,7 +107,6 @@ BLAS_VICTIM = textwrap.dedent("""
 
 
 def _blas_run(tmp_path: Path, code: str, **env: str) -> tuple[str, int]:
-    import os
     (tmp_path / 'blas_victim.py').write_text(BLAS_VICTIM)
     prelude = f'import sys; sys.path[:0] = [{str(tmp_path)!r}, {str(REPO)!r}]\n'
     clean = {k: v for k, v in os.environ.items()
@@ -122,7 +122,6 @@ def test_a_node_s_process_imports_blas_with_one_thread_unless_the_user_chose(tmp
     """The entry sets ``OPENBLAS_NUM_THREADS=1`` before the node's import: NumPy and SciPy then
     start no worker threads (each spins ~0.1 s of CPU after it starts). A count the user set
     in any of the variables OpenBLAS reads is kept."""
-    import os
     under_entry = 'from wip_control.tools.entry import run\nsys.exit(run("blas_victim:main"))'
     plain = 'import blas_victim\nsys.exit(blas_victim.main())'
     assert _blas_run(tmp_path, under_entry) == ('1', 1)

@@ -33,7 +33,7 @@ wip_control.tools.entry import plant`` gives the console-script function of ``pl
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, MutableMapping, Sequence
 import importlib
 import os
 import signal
@@ -102,7 +102,7 @@ def ignore_stop_signals() -> None:
 BLAS_THREAD_VARIABLES = ('OPENBLAS_NUM_THREADS', 'GOTO_NUM_THREADS', 'OMP_NUM_THREADS')
 
 
-def single_thread_blas(environ: Any = os.environ) -> bool:
+def single_thread_blas(environ: MutableMapping[str, str] = os.environ) -> bool:
     """Set ``OPENBLAS_NUM_THREADS=1`` unless one of :data:`BLAS_THREAD_VARIABLES` is set;
     whether it set it. Only effective before NumPy is imported."""
     if any(name in environ for name in BLAS_THREAD_VARIABLES):
