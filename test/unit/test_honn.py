@@ -67,6 +67,11 @@ def test_basis_is_the_column_order_product_of_its_powers_bit_for_bit():
                     prod = prod * power
                 expected.append(basis.factor * prod)
             assert basis(z).tolist() == expected
+        # Each call returns its own array (the power table is the basis' scratch space).
+        first = basis(np.full(m, 0.3))
+        kept = first.copy()
+        basis(np.full(m, -0.7))
+        assert np.array_equal(first, kept)
 
 
 def test_weight_law_direction_and_sigma_modification():

@@ -172,18 +172,27 @@ class StateGate:
         if not abs(m.tilt_rate) <= p.tilt_rate_max:
             return (f'tilt rate {m.tilt_rate:.4g} rad/s beyond plausibility.tilt_rate_max = '
                     f'{p.tilt_rate_max}')
-        for name in ('wheel_vel_l', 'wheel_vel_r'):
+        # Spelled out field by field (no getattr loop): this runs on every state of every node.
+        if not (abs(m.wheel_vel_l) <= p.wheel_rate_max and abs(m.wheel_vel_r) <= p.wheel_rate_max
+                and abs(m.wheel_pos_l) <= p.wheel_angle_max
+                and abs(m.wheel_pos_r) <= p.wheel_angle_max
+                and abs(m.effort_l) <= p.effort_max and abs(m.effort_r) <= p.effort_max):
+            return self._bound_reason(m)
+        return None
+
+    def _bound_reason(self, m: Measurement) -> str | None:
+        """The reason for the first wheel field beyond its bound (in field order)."""
+        p = self.params
+        for name, bound, what, unit in (
+                ('wheel_vel_l', p.wheel_rate_max, 'wheel_rate_max', 'rad/s'),
+                ('wheel_vel_r', p.wheel_rate_max, 'wheel_rate_max', 'rad/s'),
+                ('wheel_pos_l', p.wheel_angle_max, 'wheel_angle_max', 'rad'),
+                ('wheel_pos_r', p.wheel_angle_max, 'wheel_angle_max', 'rad'),
+                ('effort_l', p.effort_max, 'effort_max', 'N*m'),
+                ('effort_r', p.effort_max, 'effort_max', 'N*m')):
             v = getattr(m, name)
-            if not abs(v) <= p.wheel_rate_max:
-                return f'{name} {v:.4g} rad/s beyond plausibility.wheel_rate_max'
-        for name in ('wheel_pos_l', 'wheel_pos_r'):
-            v = getattr(m, name)
-            if not abs(v) <= p.wheel_angle_max:
-                return f'{name} {v:.4g} rad beyond plausibility.wheel_angle_max'
-        for name in ('effort_l', 'effort_r'):
-            v = getattr(m, name)
-            if not abs(v) <= p.effort_max:
-                return f'{name} {v:.4g} N*m beyond plausibility.effort_max'
+            if not abs(v) <= bound:
+                return f'{name} {v:.4g} {unit} beyond plausibility.{what}'
         return None
 
     def _jump(self, t_ns: int, m: Measurement) -> str | None:
@@ -194,16 +203,12 @@ class StateGate:
         if dt <= 0.0:
             return None  # repeats and order are the stamp gate's business
         p = self.params
-        for pos, vel, rate, acc in (('tilt', 'tilt_rate', p.tilt_rate_max, p.tilt_acc_max),
-                                    ('wheel_pos_l', 'wheel_vel_l', p.wheel_rate_max,
-                                     p.wheel_acc_max),
-                                    ('wheel_pos_r', 'wheel_vel_r', p.wheel_rate_max,
-                                     p.wheel_acc_max)):
-            reason = motion_reason(pos, getattr(m0, pos), getattr(m0, vel), getattr(m, pos),
-                                   getattr(m, vel), dt, rate, acc)
-            if reason is not None:
-                return reason
-        return None
+        return (motion_reason('tilt', m0.tilt, m0.tilt_rate, m.tilt, m.tilt_rate, dt,
+                              p.tilt_rate_max, p.tilt_acc_max)
+                or motion_reason('wheel_pos_l', m0.wheel_pos_l, m0.wheel_vel_l, m.wheel_pos_l,
+                                 m.wheel_vel_l, dt, p.wheel_rate_max, p.wheel_acc_max)
+                or motion_reason('wheel_pos_r', m0.wheel_pos_r, m0.wheel_vel_r, m.wheel_pos_r,
+                                 m.wheel_vel_r, dt, p.wheel_rate_max, p.wheel_acc_max))
 
 
 def motion_reason(name: str, x0: float, w0: float, x1: float, w1: float, dt: float,

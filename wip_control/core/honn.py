@@ -126,22 +126,28 @@ class HONNBasis:
                              f'got {input_scale!r}')
         self.factor = 1.0 / math.sqrt(l) if normalize else 1.0
         self._factors = factor_indices(self.exponents)
+        # Per call: one tanh, the powers into a fixed table, one gather and one product (a
+        # handful of NumPy calls, each ~1 us here, on every sample of the generator).
+        self._unit_scale = bool(np.all(self.input_scale == 1.0))  # z / 1.0 == z exactly
+        self._table = np.ones((self.max_order + 1, m))  # row e: t^e; row 0 stays 1
+        self._flat = self._table.reshape(-1)  # a view: the flat table of factor_indices
+        self._gather = np.array(self._factors)
 
     def __call__(self, z: np.ndarray) -> np.ndarray:
         """``S(z)``, shape (l,).
 
         Neuron ``i`` is ``prod_j t_j^(d_j(i))`` with ``t = tanh(z / input_scale)`` and
         ``t^e = t^(e-1) t``: the product of its factors ``t_j^e`` with ``e > 0``, multiplied
-        in column order (:func:`factor_indices`), times ``1/sqrt(l)`` when normalised.
+        in column order (:func:`factor_indices`), times ``1/sqrt(l)`` when normalised. (The
+        product over the factors runs first to last, as ``((f_0 f_1) f_2)...``.)
         """
-        t = np.tanh(np.asarray(z, dtype=float) / self.input_scale)
-        powers = [np.ones(self.m), t]
-        for _ in range(2, self.max_order + 1):
-            powers.append(powers[-1] * t)
-        table = np.concatenate(powers)
-        S = table.take(self._factors[0])
-        for idx in self._factors[1:]:
-            S *= table.take(idx)
+        table = self._table
+        z = np.asarray(z, dtype=float)
+        np.tanh(z if self._unit_scale else z / self.input_scale, out=table[1])
+        for e in range(2, self.max_order + 1):
+            np.multiply(table[e - 1], table[1], out=table[e])
+        factors = self._flat.take(self._gather)
+        S = factors.prod(axis=0) if len(factors) > 1 else factors[0]
         if self.factor != 1.0:
             S *= self.factor
         return S
@@ -402,6 +408,7 @@ class AGICT:
                                np.asarray(params.input_scale), params.normalize)
         self.P_W = lyapunov_P_W(params.k1, params.k2, params.Q_W)
         self._pw2 = self.P_W[:, 1].copy()  # P_W [0, 1]^T
+        self._pw2_floats = (float(self._pw2[0]), float(self._pw2[1]))  # the same, as floats
         self._Ks = np.asarray(params.K_s, dtype=float)
         self._c = np.asarray(params.honn_error_weights, dtype=float)
         self._Pi = np.asarray(params.dob_state_gain, dtype=float).reshape(6, 2)
@@ -448,9 +455,15 @@ class AGICT:
                 acc = -tilt_rate_d * 50.0
         e1 = s - x_r
         e2 = v - v_r
-        gain = e1 * self._pw2[0] + e2 * self._pw2[1]  # phi_tilde^T P_W [0, 1]^T
-        W_dot = p.gamma_w * (S * gain - p.sigma * W)
-        state_dot = np.concatenate([[tilt_rate_d, acc, v_r, x_r_ddot], W_dot])
+        pw0, pw1 = self._pw2_floats
+        gain = e1 * pw0 + e2 * pw1  # phi_tilde^T P_W [0, 1]^T
+        # state_dot = [tilt_rate_d, acc, v_r, x_r_ddot, W_dot] with W_dot = gamma_w (S gain -
+        # sigma W), written in place (S is this call's own array): the same operations.
+        state_dot = np.empty(W_START + len(W))
+        state_dot[:W_START] = (tilt_rate_d, acc, v_r, x_r_ddot)
+        S *= gain
+        S -= p.sigma * W
+        np.multiply(S, p.gamma_w, out=state_dot[W_START:])
         return AGICTOutput(tilt_d, tilt_rate_d, acc, x_r, v_r, honn, linear,
                            math.sqrt(float(W.dot(W))), state_dot)
 

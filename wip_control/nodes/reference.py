@@ -74,7 +74,7 @@ class ReferenceNode(StackNode):
         if arrival is Arrival.REPEAT:  # a repeated sample: answer it again, identically
             self.pub.publish(self.answers.answer)
             return
-        verdict = self.stamps.check(t_ns, self.get_clock().now().nanoseconds)
+        verdict = self.stamps.check(t_ns, self.clock_ns())
         if verdict is not Stamp.NEW:
             self.reject(TILT_REFERENCE, f'stamp {ns_to_s(t_ns):.9f} s: {verdict.value} '
                         '(stamps advance; never a restart)')

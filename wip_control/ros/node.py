@@ -95,8 +95,19 @@ class StackNode(Node):
         self._periodic.append(task)
         return task
 
+    def clock_ns(self) -> int:
+        """This node's ROS clock (sim time when ``use_sim_time``) in integer ns.
+
+        The reading ``get_clock().now().nanoseconds`` gives, taken from the clock's handle
+        without building a :class:`rclpy.time.Time` on the way (a few us less per message:
+        every gate compares a stamp with it).
+        """
+        handle = self.get_clock().handle
+        with handle:
+            return handle.get_now().nanoseconds
+
     def _sim_seconds(self) -> float:
-        return ns_to_s(self.get_clock().now().nanoseconds)
+        return ns_to_s(self.clock_ns())
 
     def reject(self, topic: str, reason: str) -> None:
         """Count a rejected message and log it (first time, then at most every 5 s)."""
@@ -121,7 +132,7 @@ class StackNode(Node):
         """Whether a decoded ``joint_states`` passes the time and plausibility gates
         (:class:`~wip_control.core.gates.JointStateGate`, against this node's ROS clock);
         a rejected one is counted and logged by :meth:`reject`."""
-        reason = gate.admit(t_ns, meas, self.get_clock().now().nanoseconds)
+        reason = gate.admit(t_ns, meas, self.clock_ns())
         if reason is not None:
             self.reject(topic, reason)
             return False
