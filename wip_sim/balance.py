@@ -19,7 +19,6 @@ The design point is the nominal vehicle; the loop is a safe stop, not a tracking
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import solve_continuous_are
 
 from wip_sim.kinematics import Geometry, wheel_torques_from_generalized
 from wip_sim.model import accelerations, OMEGA, TILT, TILT_RATE, V, VehicleParams
@@ -64,6 +63,9 @@ class BalanceLoop:
     """State feedback of the drives (see the module docstring)."""
 
     def __init__(self, p: VehicleParams) -> None:
+        # Imported here: a process that never solves this does not load SciPy.
+        from scipy.linalg import solve_continuous_are
+
         A, B = linearised_forward(p)
         P = solve_continuous_are(A, B, Q_FORWARD, R_FORWARD)
         self.K_forward = (np.linalg.solve(R_FORWARD, B.T @ P)).ravel()  # tau2 = -K x

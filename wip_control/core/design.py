@@ -51,7 +51,6 @@ import sys
 from typing import NamedTuple
 
 import numpy as np
-from scipy.linalg import solve_continuous_are
 
 from wip_control.core import adaptive as adaptive_core
 from wip_control.core.baseline import BaselineController
@@ -177,6 +176,9 @@ class StabilizedDesign(NamedTuple):
 def design_stabilized(vehicle: VehicleParams, lqr: LQRParams,
                       weights: DesignWeights = DEFAULT_WEIGHTS) -> StabilizedDesign:
     """LQR of the cascade for the nominal ``vehicle`` and reference model ``lqr``."""
+    # Imported here: a process that never solves this does not load SciPy.
+    from scipy.linalg import solve_continuous_are
+
     cas = forward_cascade(vehicle, tilt_reference_model(lqr))
     Q = np.diag(weights.q)
     R = np.array([[weights.r]])

@@ -77,7 +77,6 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from scipy.linalg import solve_continuous_lyapunov
 
 from wip_control.core.disturbance_observer import (
     beta_rate,
@@ -352,6 +351,9 @@ class AGICTParams:
 
 def lyapunov_P_W(k1: float, k2: float, Q_W: tuple[float, float]) -> np.ndarray:
     """``P_W`` solving ``A_m^T P_W + P_W A_m = -Q_W`` (eq 79)."""
+    # Imported here: a process that never solves this does not load SciPy.
+    from scipy.linalg import solve_continuous_lyapunov
+
     Am = np.array([[0.0, 1.0], [-k1, -k2]])
     return solve_continuous_lyapunov(Am.T, -np.diag(Q_W))
 

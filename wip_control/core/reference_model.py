@@ -40,8 +40,6 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from scipy.integrate import solve_ivp
-from scipy.linalg import solve_continuous_are, solve_sylvester
 
 from wip_sim.fields import check_fields, check_number, param
 
@@ -126,6 +124,9 @@ def feedforward_rhs(P: np.ndarray, N: np.ndarray, Qbar: np.ndarray,
 
 def algebraic_solution(p: LQRParams) -> tuple[np.ndarray, np.ndarray]:
     """Infinite-horizon limits ``(P_inf, N_inf)``: the ARE and ``Acl^T N + N A = Q_bar``."""
+    # Imported here: a process that never solves this does not load SciPy.
+    from scipy.linalg import solve_continuous_are, solve_sylvester
+
     Qbar, Md, Md_inv = problem_matrices(p)
     P = solve_continuous_are(A4, B4, Qbar, Md)
     Acl = A4 - B4 @ Md_inv @ B4.T @ P
@@ -139,6 +140,9 @@ def solve_backward(p: LQRParams, times: np.ndarray) -> tuple[np.ndarray, np.ndar
     Integrates eqs 33-34 backwards from ``tf`` in the reversed time ``r = tf - t`` with
     ``solve_ivp`` (DOP853, dense output, rtol 1e-10).
     """
+    # Imported here: a process that never solves this does not load SciPy.
+    from scipy.integrate import solve_ivp
+
     Qbar, _, Md_inv = problem_matrices(p)
 
     def rhs(r: float, y: np.ndarray) -> np.ndarray:
