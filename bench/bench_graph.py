@@ -121,7 +121,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f'  {rows[-1][0]}: {ref["steps_per_s"]:.0f} steps/s', flush=True)
             runs: dict[str, list[dict]] = {}
             for k in range(max(1, args.repeats)):  # interleaved: a noisy minute hits all
-                for label, kw in variants:
+                # Reversed in odd repeats: a run right after another tends to be the faster
+                # here, so a fixed order would favour the same variants every time.
+                for label, kw in (variants if k % 2 == 0 else variants[::-1]):
                     if period != 1e-3 and kw:
                         continue  # variants at 1 ms only
                     name = f'Tc {period * 1e3:g} ms lockstep, {label}'

@@ -20,6 +20,9 @@ most reach.
    byte for byte, to the real run's: the same run, without the arithmetic.
 3. Real and math-free runs alternate (the machine's speed drifts by tens of percent within an
    hour here, so only interleaved runs compare), and the medians and their ratio are printed.
+   The order within a pair alternates too (real first in even pairs, math-free first in odd
+   ones): here the second run of a back-to-back pair tends to be the faster, so a fixed order
+   would favour one side.
 
     .venv/bin/python bench/bench_math_ceiling.py [--pairs K] [--duration S]
 """
@@ -113,7 +116,7 @@ def main() -> int:
         expected = _joint_states(reference_bag)
         runs: dict[str, list[dict]] = {'real': [], 'math-free': []}
         for k in range(args.pairs):
-            for kind in runs:
+            for kind in (('real', 'math-free') if k % 2 == 0 else ('math-free', 'real')):
                 label = f'{kind}_{k}'
                 result = graph_run(work, label, PERIOD, args.duration, record=True,
                                    env_extra=free_env if kind == 'math-free' else None)
