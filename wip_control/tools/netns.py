@@ -11,7 +11,11 @@ fleet benchmark:
 
 Each namespace holds only ``lo`` (up) and its end of the pair with one address of a private
 /30, so every packet between the two "hosts" crosses the pair and nothing else is reachable:
-no default route, no other interface. Names carry the process id and a counter (two test runs
+no default route, no other interface. Each side has a route for multicast (``224.0.0.0/4``) on
+its end of the pair, as a LAN host has through its default route: without one a datagram to a
+multicast group is unroutable (``ENETUNREACH``) and DDS multicast discovery sees nothing across
+the pair (two bare rclpy nodes, one per side, never discovered each other in 12 s; with the
+route, in 0.1 s). Names carry the process id and a counter (two test runs
 on one machine never collide); the addresses only exist inside the namespaces, so they need not
 be unique across runs.
 """
@@ -27,6 +31,7 @@ import subprocess
 from typing import NamedTuple, Self
 
 _counter = itertools.count(1)
+MULTICAST = '224.0.0.0/4'  # the multicast route of each side (module docstring)
 
 
 class NetnsError(RuntimeError):
@@ -120,6 +125,7 @@ class VethLink:
                 host.ip('addr', 'add', f'{host.address}/30', 'dev', host.device)
                 host.ip('link', 'set', host.device, 'up')
                 host.ip('link', 'set', 'lo', 'up')  # processes on one host talk over lo
+                host.ip('route', 'add', MULTICAST, 'dev', host.device)
         except BaseException:
             self.close()
             raise
@@ -130,8 +136,10 @@ class VethLink:
         self.a.ip('link', 'set', self.a.device, 'down')
 
     def set_up(self) -> None:
-        """The link is back."""
+        """The link is back (with its multicast route: taking a device down drops its routes)."""
         self.a.ip('link', 'set', self.a.device, 'up')
+        for host in (self.a, self.b):
+            host.ip('route', 'replace', MULTICAST, 'dev', host.device)
 
     def set_loss(self, percent: float) -> None:
         """``tc netem loss`` on both ends' egress (``percent`` of the packets each way)."""
