@@ -124,13 +124,12 @@ class HONNBasis:
             raise ValueError(f'honn.input_scale must be {m} positive numbers, '
                              f'got {input_scale!r}')
         self.factor = 1.0 / math.sqrt(l) if normalize else 1.0
-        self._factors = factor_indices(self.exponents)
         # Per call: one tanh, the powers into a fixed table, one gather and one product (a
         # handful of NumPy calls, each ~1 us here, on every sample of the generator).
         self._unit_scale = bool(np.all(self.input_scale == 1.0))  # z / 1.0 == z exactly
         self._table = np.ones((self.max_order + 1, m))  # row e: t^e; row 0 stays 1
         self._flat = self._table.reshape(-1)  # a view: the flat table of factor_indices
-        self._gather = np.array(self._factors)
+        self._gather = np.array(factor_indices(self.exponents))  # (width, l) indices
 
     def __call__(self, z: np.ndarray) -> np.ndarray:
         """``S(z)``, shape (l,).
@@ -409,8 +408,7 @@ class AGICT:
         self.basis = HONNBasis(6, params.neurons, params.max_order,
                                np.asarray(params.input_scale), params.normalize)
         self.P_W = lyapunov_P_W(params.k1, params.k2, params.Q_W)
-        self._pw2 = self.P_W[:, 1].copy()  # P_W [0, 1]^T
-        self._pw2_floats = (float(self._pw2[0]), float(self._pw2[1]))  # the same, as floats
+        self._pw2 = (float(self.P_W[0, 1]), float(self.P_W[1, 1]))  # P_W [0, 1]^T, as floats
         self._Ks = np.asarray(params.K_s, dtype=float)
         self._c = np.asarray(params.honn_error_weights, dtype=float)
         self._Pi = np.asarray(params.dob_state_gain, dtype=float).reshape(6, 2)
@@ -457,7 +455,7 @@ class AGICT:
                 acc = -tilt_rate_d * 50.0
         e1 = s - x_r
         e2 = v - v_r
-        pw0, pw1 = self._pw2_floats
+        pw0, pw1 = self._pw2
         gain = e1 * pw0 + e2 * pw1  # phi_tilde^T P_W [0, 1]^T
         # state_dot = [tilt_rate_d, acc, v_r, x_r_ddot, W_dot] with W_dot = gamma_w (S gain -
         # sigma W), written in place (S is this call's own array): the same operations.
