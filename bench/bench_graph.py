@@ -4,11 +4,12 @@ Lockstep: control steps/s through the chain plant -> trajectory_generator -> ref
 adaptive_controller -> plant and the real-time factor of the paper scenario at Tc = 1 ms and
 2 ms, each beside the in-process sampled loop (``closed_loop.run_sampled``) of the same run, with
 variants: EventsExecutor vs SingleThreadedExecutor, subscription depth, /clock every step
-(default: every 10 ms of sim time), all nodes composed in one process, the recorder on, and
-the Fast DDS defaults instead of the stack's writer profile (``WIP_FASTDDS_PROFILE=off``, see
-``config/fastdds_writer.xml``), without and with the recorder. CPU per step is per process
-(user + system, from /proc), bringup's own process included. Realtime:
-period jitter p50/p99, overruns and command age at 500 Hz and 1 kHz.
+(default: every 10 ms of sim time), all nodes composed in one process, the recorder on, the
+Fast DDS defaults instead of the stack's writer profile (``WIP_FASTDDS_PROFILE=off``, see
+``config/fastdds_writer.xml``), without and with the recorder, and the compiled generator law
+(``WIP_KERNELS=compiled``, ``core.kernels``), composed and separate with the recorder. CPU
+per step is per process (user + system, from /proc), bringup's own process included.
+Realtime: period jitter p50/p99, overruns and command age at 500 Hz and 1 kHz.
 
 Each graph run is a ``wip-bringup`` child process on its own ROS domain (localhost discovery,
 no recording); its numbers come from the plant's final diagnostics (``summary.json``).
@@ -34,6 +35,9 @@ from wip_control.tools import processes
 
 #: The environment of a run with the Fast DDS defaults (no stack writer profile).
 DDS_DEFAULTS = {'WIP_FASTDDS_PROFILE': 'off'}
+#: The environment of a run with the compiled generator law (``core.kernels``); every other
+#: run has ``WIP_KERNELS=numpy``, whatever this process's environment says.
+COMPILED_KERNELS = {'WIP_KERNELS': 'compiled'}
 
 
 def in_process(period: float, duration: float, controller: str = 'adaptive') -> dict:
@@ -58,7 +62,8 @@ def graph_run(workdir: Path, label: str, period: float, duration: float, mode: s
         cmd.append('--composed')
     with processes.allocate_domain_id() as lease:
         env = processes.ros_environment(lease.domain_id)
-        env.update(WIP_EXECUTOR=executor, WIP_STATE_QOS_DEPTH=str(depth), **(env_extra or {}))
+        env.update(WIP_EXECUTOR=executor, WIP_STATE_QOS_DEPTH=str(depth), WIP_KERNELS='numpy')
+        env.update(env_extra or {})
         proc = processes.start(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
         try:
             out = proc.communicate(timeout=600)[0].decode(errors='replace')
@@ -114,7 +119,11 @@ def main(argv: list[str] | None = None) -> int:
                          ('events + recorder', {'record': True}),
                          ('events, Fast DDS defaults', {'env_extra': DDS_DEFAULTS}),
                          ('events + recorder, Fast DDS defaults',
-                          {'record': True, 'env_extra': DDS_DEFAULTS})]
+                          {'record': True, 'env_extra': DDS_DEFAULTS}),
+                         ('composed, compiled kernels',
+                          {'composed': True, 'env_extra': COMPILED_KERNELS}),
+                         ('events + recorder, compiled kernels',
+                          {'record': True, 'env_extra': COMPILED_KERNELS})]
         for period in (1e-3, 2e-3):
             ref = in_process(period, args.duration)
             rows.append((f'Tc {period * 1e3:g} ms in-process', ref, ref))
@@ -158,6 +167,15 @@ def main(argv: list[str] | None = None) -> int:
                   f'{rec["steps_per_s"] / composed["steps_per_s"]:.2f} x the composed mode '
                   f'({composed["steps_per_s"]:.0f} steps/s, no recorder), RTF '
                   f'{rec["rtf"]:.2f}')
+        rec_k = by_name.get('Tc 1 ms lockstep, events + recorder, compiled kernels', {})
+        composed_k = by_name.get('Tc 1 ms lockstep, composed, compiled kernels', {})
+        if 'steps_per_s' in rec_k and 'steps_per_s' in composed_k:
+            print(f'the same with compiled kernels (WIP_KERNELS=compiled): '
+                  f'{rec_k["steps_per_s"]:.0f} steps/s = '
+                  f'{rec_k["steps_per_s"] / composed_k["steps_per_s"]:.2f} x the composed mode '
+                  f'({composed_k["steps_per_s"]:.0f} steps/s), RTF {rec_k["rtf"]:.2f}; '
+                  f'x {rec_k["steps_per_s"] / rec["steps_per_s"]:.2f} steps/s, CPU per step x '
+                  f'{rec_k["cpu_us_per_step"] / rec["cpu_us_per_step"]:.2f} against NumPy')
         for label, base in (('', plain), (' + recorder', rec)):
             defaults = by_name.get(f'Tc 1 ms lockstep, events{label}, Fast DDS defaults', {})
             if 'steps_per_s' in base and 'steps_per_s' in defaults:

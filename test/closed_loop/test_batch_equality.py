@@ -16,7 +16,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from wip_control.core import batch
+from wip_control.core import batch, kernels
 from wip_control.core.adaptive import AdaptiveParams
 from wip_control.core.closed_loop import run_sampled
 from wip_control.core.config import load_config, packaged_config
@@ -25,6 +25,14 @@ from wip_control.tools.sweep import build_specs, Configuration, SweepSettings
 
 TOL = 1e-9
 PLANTS = 3
+
+
+@pytest.fixture(autouse=True)
+def _numpy_scalar_cores(monkeypatch):
+    """The scalar side is the NumPy cores (``WIP_KERNELS`` unset): with ``compiled`` the
+    scalar AGICT would run the batch kernel itself and the comparison would be circular."""
+    monkeypatch.delenv(kernels.ENV, raising=False)
+
 DURATION = 3.0
 
 # Each configuration with its own task: the paper's Section VI scenario for paper.yaml, the

@@ -22,6 +22,8 @@ from equality import assert_equals_in_process
 import numpy as np
 import pytest
 
+from wip_control.core import batch, kernels
+from wip_control.core.closed_loop import run_sampled
 from wip_control.core.config import load_config
 
 
@@ -53,6 +55,26 @@ def test_lockstep_graph_equals_in_process_sampled_loop(run_bringup, controller):
     # Deterministic start: the command reached the generator before step 0, so for the
     # paper's constant command the applied series is the profile itself.
     assert np.array_equal(applied, profile)
+
+
+@pytest.mark.timeout(300)
+@pytest.mark.skipif(not batch.COMPILED, reason='numba is not installed')
+def test_with_compiled_kernels_the_graph_equals_the_in_process_loop_of_the_same_choice(
+        run_bringup, processes, monkeypatch):
+    """``WIP_KERNELS=compiled`` in the nodes and in this process: bit-identical again. The
+    compiled loop differs from the NumPy one (by rounding), so the graph equalling it shows
+    that the generator node ran the kernel."""
+    processes.env[kernels.ENV] = kernels.COMPILED
+    monkeypatch.setenv(kernels.ENV, kernels.COMPILED)
+    applied, profile, cfg = _assert_graph_equals_in_process(run_bringup, PAPER, None,
+                                                            'adaptive', 180.0)
+    assert np.array_equal(applied, profile)
+    compiled_run = run_sampled(cfg, 'adaptive')
+    monkeypatch.setenv(kernels.ENV, kernels.NUMPY)
+    numpy_run = run_sampled(cfg, 'adaptive')
+    assert not np.array_equal(compiled_run.signals['tau1'], numpy_run.signals['tau1'])
+    np.testing.assert_allclose(compiled_run.signals['tau1'], numpy_run.signals['tau1'],
+                               rtol=0.0, atol=1e-9)
 
 
 @pytest.mark.timeout(900)

@@ -172,3 +172,21 @@ def test_a_bad_diagnostics_period_stops_the_node_naming_the_variable(processes, 
     assert wait_exit(managed.proc, 40, 'reference_model to refuse the period') == 2
     err = managed.errors()
     assert "WIP_DIAGNOSTICS_PERIOD='fast'" in err and 'Traceback' not in err, err[-2000:]
+
+
+@pytest.mark.timeout(90)
+def test_a_misspelt_kernel_choice_stops_every_node_with_a_clear_error(processes, tmp_path):
+    # WIP_KERNELS=compild: the generator (the kernels' user) and a node that has none both
+    # refuse at start, naming the variable and the choices, without a traceback.
+    path = tmp_path / 'params.yaml'
+    path.write_text(yaml.safe_dump(graph.params_file_document(load_config(PAPER)),
+                                   sort_keys=False))
+    env = {**processes.env, 'WIP_KERNELS': 'compild'}
+    for node in ('trajectory_generator', 'plant'):
+        proc = processes.start(node, graph.command(node, graph.ros_arguments(node, str(path))),
+                               env=env)
+        assert wait_exit(proc.proc, 60, f'{node} to refuse') == 2
+        err = proc.errors()
+        assert f"[{node}] cannot start: WIP_KERNELS='compild': expected one of numpy, " \
+            'compiled' in err, err[-2000:]
+        assert 'Traceback' not in err, err[-2000:]

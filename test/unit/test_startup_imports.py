@@ -10,6 +10,7 @@ the recorder, the command node and bringup never load it, and only the reference
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
@@ -42,3 +43,26 @@ def test_the_solvers_still_load_it_when_they_solve():
             'import wip_sim.balance as b, wip_sim.model as m; b.BalanceLoop(m.VehicleParams())')
     loaded = _scipy_after_import(code)
     assert 'scipy.integrate' in loaded and 'scipy.linalg' in loaded
+
+
+NUMBA_PROBE = """
+import json, sys
+from wip_control.core.config import load_config, packaged_config
+from wip_control.core.stack import TrajectoryGenerator
+TrajectoryGenerator(load_config(packaged_config('paper.yaml')).trajectory_generator)
+print(json.dumps('numba' in sys.modules))
+"""
+
+
+@pytest.mark.parametrize('choice, loads', [(None, False), ('numpy', False), ('compiled', True)])
+def test_numba_is_loaded_only_by_a_generator_built_with_compiled_kernels(choice, loads):
+    # numba's import and the cached kernel cost a process ~0.5 s of CPU: only the opt-in pays.
+    if choice == 'compiled':
+        pytest.importorskip('numba')
+    env = {k: v for k, v in os.environ.items() if k != 'WIP_KERNELS'}
+    if choice is not None:
+        env['WIP_KERNELS'] = choice
+    done = subprocess.run([sys.executable, '-c', NUMBA_PROBE], capture_output=True, text=True,
+                          timeout=300, env=env)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert json.loads(done.stdout.strip().splitlines()[-1]) is loads

@@ -78,6 +78,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from wip_control.core import kernels
 from wip_control.core.disturbance_observer import (
     beta_rate,
     initial_observer_state,
@@ -416,6 +417,14 @@ class AGICT:
         self.state: np.ndarray | None = None
         self._t_prev: float | None = None
         self._dot_prev: np.ndarray | None = None
+        self._kernel: kernels.AGICTKernel | None = None
+        if kernels.use_compiled():  # WIP_KERNELS=compiled: law() is core.compiled._agict_law
+            self._kernel = kernels.AGICTKernel(self, factor_indices(self.basis.exponents),
+                                               AGICTOutput)
+            # Load (or compile) it now, not on the first message: a lockstep plant waits for
+            # the answer to that one.
+            self._kernel.law(initial_state(params, 0.0, 0.0), DesiredForward(0.0, 0.0, 0.0),
+                             0.0, 0.0, 0.0, 0.0)
 
     def reset(self, s0: float, v0: float, tilt0: float = 0.0, tilt_rate0: float = 0.0) -> None:
         """Start from the plant's initial forward state (see :func:`initial_state`)."""
@@ -437,6 +446,8 @@ class AGICT:
         tilt, tilt_rate : float
             Measured tilt (rad) and rate (rad/s), used only by the stabilized law.
         """
+        if self._kernel is not None:
+            return self._kernel.law(state, desired, s, v, tilt, tilt_rate)
         p = self.params
         if p.law == 'stabilized':
             return self._stabilized(state, desired, s, v, tilt, tilt_rate)

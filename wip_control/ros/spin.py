@@ -21,6 +21,7 @@ from rclpy.exceptions import InvalidHandle
 from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
+from wip_control.core import kernels
 from wip_control.core.config import ConfigError, load_yaml
 from wip_control.core.stopsignals import set_signal_handler
 from wip_control.ros import middleware
@@ -223,9 +224,10 @@ def node_main(factory: Callable[[], StackNode], args: list[str] | None = None) -
         try:
             for path in params_files(argv):  # rcl's parser keeps the last of a duplicate key
                 load_yaml(path)
+            kernels.selected()  # a misspelt WIP_KERNELS stops every node, not only the user
             middleware.use_writer_profile()
             rclpy.init(args=argv)
-        except ConfigError as exc:
+        except (ConfigError, kernels.KernelChoiceError) as exc:
             print(f'[{name}] cannot start: {exc}', file=sys.stderr, flush=True)
             code = 2
             return code
@@ -238,7 +240,7 @@ def node_main(factory: Callable[[], StackNode], args: list[str] | None = None) -
             node = factory()
             run_nodes([node])
             code = node.exit_code
-        except StartupError as exc:
+        except (StartupError, kernels.KernelChoiceError) as exc:
             files = params_files(argv)
             where = f' (parameters file: {", ".join(files)})' if files else ''
             print(f'[{name}] cannot start: {exc}{where}', file=sys.stderr, flush=True)
