@@ -162,20 +162,19 @@ def main(argv: list[str] | None = None) -> int:
         plain = by_name.get('Tc 1 ms lockstep, events, depth 10', {})
         rec = by_name.get('Tc 1 ms lockstep, events + recorder', {})
         composed = by_name.get('Tc 1 ms lockstep, composed (1 process)', {})
-        if 'steps_per_s' in rec and 'steps_per_s' in composed:
-            print(f'separate processes with the recorder: {rec["steps_per_s"]:.0f} steps/s = '
-                  f'{rec["steps_per_s"] / composed["steps_per_s"]:.2f} x the composed mode '
-                  f'({composed["steps_per_s"]:.0f} steps/s, no recorder), RTF '
-                  f'{rec["rtf"]:.2f}')
         rec_k = by_name.get('Tc 1 ms lockstep, events + recorder, compiled kernels', {})
         composed_k = by_name.get('Tc 1 ms lockstep, composed, compiled kernels', {})
-        if 'steps_per_s' in rec_k and 'steps_per_s' in composed_k:
-            print(f'the same with compiled kernels (WIP_KERNELS=compiled): '
-                  f'{rec_k["steps_per_s"]:.0f} steps/s = '
-                  f'{rec_k["steps_per_s"] / composed_k["steps_per_s"]:.2f} x the composed mode '
-                  f'({composed_k["steps_per_s"]:.0f} steps/s), RTF {rec_k["rtf"]:.2f}; '
-                  f'x {rec_k["steps_per_s"] / rec["steps_per_s"]:.2f} steps/s, CPU per step x '
-                  f'{rec_k["cpu_us_per_step"] / rec["cpu_us_per_step"]:.2f} against NumPy')
+        for label, sep, one in (('separate processes with the recorder', rec, composed),
+                                ('the same with compiled kernels (WIP_KERNELS=compiled)', rec_k,
+                                 composed_k)):
+            if 'steps_per_s' in sep and 'steps_per_s' in one:
+                print(f'{label}: {sep["steps_per_s"]:.0f} steps/s = '
+                      f'{sep["steps_per_s"] / one["steps_per_s"]:.2f} x the composed mode '
+                      f'({one["steps_per_s"]:.0f} steps/s, no recorder), RTF {sep["rtf"]:.2f}')
+        if 'steps_per_s' in rec_k and 'steps_per_s' in rec:
+            print(f'compiled kernels against NumPy, with the recorder: steps/s x '
+                  f'{rec_k["steps_per_s"] / rec["steps_per_s"]:.2f}, CPU per step x '
+                  f'{rec_k["cpu_us_per_step"] / rec["cpu_us_per_step"]:.2f}')
         for label, base in (('', plain), (' + recorder', rec)):
             defaults = by_name.get(f'Tc 1 ms lockstep, events{label}, Fast DDS defaults', {})
             if 'steps_per_s' in base and 'steps_per_s' in defaults:
