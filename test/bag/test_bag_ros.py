@@ -179,7 +179,7 @@ def test_record_replay_rerecord_keeps_bytes_order_and_timing(processes, python_m
     original = messages(tmp_path / 'rec1')
     assert len(original) == 90
     t1 = np.array([t for _, t, _ in original], dtype=np.float64) * 1e-9
-    replays = {}
+    replays, done_lines = {}, {}
     for rate in (1.0, 2.0):
         name = f'rec_rate{rate:g}'
         _, _, ready = start_recorder(processes, python_module, tmp_path, name, only)
@@ -189,6 +189,8 @@ def test_record_replay_rerecord_keeps_bytes_order_and_timing(processes, python_m
         wait_for(lambda p=player: p.proc.poll() is not None, 120, f'player at rate {rate}')
         assert player.proc.returncode == 0, player.errors()[-3000:]
         assert '[player] done: 90 messages published' in player.errors()
+        done_lines[rate] = next(line for line in player.errors().splitlines()
+                                if '[player] done:' in line)  # says if it fell behind
         stop_clean(processes, name)
         replays[rate] = messages(tmp_path / name)
 
@@ -210,11 +212,12 @@ def test_record_replay_rerecord_keeps_bytes_order_and_timing(processes, python_m
         # sleep + DDS + recorder, typically < 0.5 ms) must stay under 3 ms.
         t2 = np.array([t for _, t, _ in replay], dtype=np.float64)[np.argsort(order)] * 1e-9
         slope = np.polyfit(t1 - t1[0], t2 - t2[0], 1)[0]
-        assert abs(slope * rate - 1.0) < 0.04, f'rate {rate}: slope {slope}'
+        assert abs(slope * rate - 1.0) < 0.04, f'rate {rate}: slope {slope} ({done_lines[rate]})'
         gap_error = np.abs(np.diff(t2) - np.diff(t1) / rate)
         print(f'rate {rate}: slope*rate {slope * rate:.4f}, gap error median '
               f'{np.median(gap_error) * 1e3:.3f} ms, max {gap_error.max() * 1e3:.3f} ms')
-        assert np.median(gap_error) < 0.003, f'rate {rate}: median gap error {gap_error}'
+        assert np.median(gap_error) < 0.003, \
+            f'rate {rate}: median gap error {gap_error} ({done_lines[rate]})'
 
 
 def test_sigkilled_recorder_is_recovered_with_everything_flushed(processes, python_module,

@@ -107,6 +107,17 @@ def test_progress_lines_are_throttled_by_the_fed_clock():
     assert silent.getvalue() == ''
 
 
+def test_the_done_line_says_how_far_the_player_fell_behind_its_schedule():
+    out = io.StringIO()
+    progress = playback.Progress(span_s=1.0, rate=1.0, period=0.0, now=0.0, stream=out)
+    progress.sent(1.0, 1.005)   # 5 ms: on time
+    progress.sent(2.0, 2.3305)  # 330.5 ms behind
+    progress.sent(3.0, 3.020)   # 20 ms behind
+    progress.finish(3)
+    assert out.getvalue() == ('[player] done: 3 messages published; 2 more than 10 ms behind '
+                              'schedule, at most 330 ms\n')
+
+
 def test_command_line_defaults():
     args = playback.build_parser().parse_args(['bag'])
     assert (args.rate, args.loop, args.topics, args.start_offset, args.clock,

@@ -186,6 +186,9 @@ class Progress:
         Where to write (default stderr).
     """
 
+    #: A message published later than this after its due time counts as behind schedule.
+    LATE_S = 0.010
+
     def __init__(self, span_s: float, rate: float, period: float, now: float,
                  stream: TextIO | None = None) -> None:
         self.span = span_s
@@ -194,6 +197,16 @@ class Progress:
         self.next = now + period if period > 0 else float('inf')
         self.stream = stream if stream is not None else sys.stderr
         self.tty = self.stream.isatty()
+        self.late = 0
+        self.worst_late_s = 0.0
+
+    def sent(self, due: float, now: float) -> None:
+        """A message due at ``due`` went out at ``now`` (monotonic s): counted when it was
+        more than :attr:`LATE_S` behind (the player stalled, or could not keep up)."""
+        behind = now - due
+        if behind > self.LATE_S:
+            self.late += 1
+            self.worst_late_s = max(self.worst_late_s, behind)
 
     def line(self, elapsed_ns: int, published: int) -> str:
         elapsed = elapsed_ns * 1e-9
@@ -212,7 +225,9 @@ class Progress:
     def finish(self, published: int) -> None:
         if self.tty:
             self.stream.write('\n')
-        self.stream.write(f'[player] done: {published} messages published\n')
+        behind = (f'; {self.late} more than {self.LATE_S * 1e3:.0f} ms behind schedule, at most '
+                  f'{self.worst_late_s * 1e3:.0f} ms') if self.late else ''
+        self.stream.write(f'[player] done: {published} messages published{behind}\n')
         self.stream.flush()
 
 

@@ -159,6 +159,7 @@ class PlayerNode(Node):
                     msg.clock.sec, msg.clock.nanosec = stamp
                     clock_pub.publish(msg)
                 publishers[message.topic].publish(message.data)
+                progress.sent(target, time.monotonic())
             except Exception:  # a signal may shut the context down between check and publish
                 if context.ok():
                     raise
