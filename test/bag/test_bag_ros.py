@@ -183,9 +183,14 @@ def test_record_replay_rerecord_keeps_bytes_order_and_timing(processes, python_m
     for rate in (1.0, 2.0):
         name = f'rec_rate{rate:g}'
         _, _, ready = start_recorder(processes, python_module, tmp_path, name, only)
+        # --delay 1: both sides have matched, and yet two CI runs saw the first samples held:
+        # the player sent on time (source stamps within 0.2 ms of the schedule), and the first
+        # 16 and 25 samples arrived together 238 and ~330 ms after the first was sent (a DDS
+        # start-up effect; the cause is not established). This test is about the player's
+        # schedule, so it starts 1 s after the match, as `ros2 bag play --delay 1` would.
         player = processes.start(f'play_rate{rate:g}', python_module(
             PLAYER, str(tmp_path / 'rec1'), '--rate', str(rate), '--wait-for-recorder',
-            str(ready), '--topics', *STACK_TOPICS))
+            str(ready), '--delay', '1', '--topics', *STACK_TOPICS))
         wait_for(lambda p=player: p.proc.poll() is not None, 120, f'player at rate {rate}')
         assert player.proc.returncode == 0, player.errors()[-3000:]
         assert '[player] done: 90 messages published' in player.errors()

@@ -125,3 +125,24 @@ def test_command_line_defaults():
         (1.0, False, None, 0.0, False, 100, 10.0, 1.0)
     with pytest.raises(BagError, match='--qos-depth must be >= 1'):
         playback.check_qos_depth(0)
+
+
+def test_pause_sleeps_its_time_or_stops_when_shut_down():
+    now = [0.0]
+
+    def sleep(dt):
+        now[0] += dt
+    assert playback.pause(0.5, lambda: True, clock=lambda: now[0], sleep=sleep) is True
+    assert now[0] == pytest.approx(0.5)
+    calls = []
+    assert playback.pause(5.0, lambda: len(calls) < 3 and not calls.append(1),
+                          clock=lambda: now[0], sleep=sleep) is False
+    assert now[0] < 0.5 + 5.0  # stopped early
+
+
+@pytest.mark.parametrize('bad', [-0.1, float('nan'), float('inf')])
+def test_a_negative_or_non_finite_delay_is_refused(bad):
+    with pytest.raises(BagError, match='--delay must be >= 0 s'):
+        playback.check_delay(bad)
+    assert playback.check_delay(0.0) == 0.0
+    assert playback.build_parser().parse_args(['bag', '--delay', '1.5']).delay == 1.5

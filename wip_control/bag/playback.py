@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
+import math
 import sys
 import time
 from typing import TextIO
@@ -92,6 +93,19 @@ def wait_until(done: Callable[[], bool], timeout: float, what: Callable[[], str]
     return False
 
 
+def pause(seconds: float, running: Callable[[], bool], *,
+          clock: Callable[[], float] = time.monotonic,
+          sleep: Callable[[float], None] = time.sleep, poll: float = 0.02) -> bool:
+    """Sleep ``seconds`` in slices of ``poll``; False as soon as ``running()`` fails."""
+    deadline = clock() + seconds
+    while running():
+        left = deadline - clock()
+        if left <= 0.0:
+            return True
+        sleep(min(left, poll))
+    return False
+
+
 def check_qos_depth(depth: int) -> int:
     """``--qos-depth`` if it is at least 1, else :class:`BagError`."""
     if depth < 1:
@@ -159,6 +173,13 @@ class ClockStamps:
         self.last = log_time_ns
         sec, nsec = divmod(log_time_ns, 1_000_000_000)
         return sec, nsec
+
+
+def check_delay(delay: float) -> float:
+    """``--delay`` in seconds, validated (>= 0 and finite)."""
+    if not (math.isfinite(delay) and delay >= 0.0):
+        raise BagError(f'--delay must be >= 0 s, got {delay}')
+    return delay
 
 
 def check_loop_pass(published_in_pass: int, topics: Sequence[str],
@@ -241,6 +262,10 @@ def build_parser(description: str = "publish a bag's stored bytes with the recor
     parser.add_argument('--topics', nargs='+', metavar='TOPIC', help='only these topics')
     parser.add_argument('--start-offset', type=float, default=0.0, metavar='S',
                         help='skip the first S seconds of the bag')
+    parser.add_argument('--delay', type=float, default=0.0, metavar='S',
+                        help="sleep S seconds before playing, each loop (rosbag2's --delay): "
+                             'a subscriber that has just matched may get the first samples '
+                             'late (README)')
     parser.add_argument('--clock', action='store_true',
                         help="publish /clock from the messages' log times")
     parser.add_argument('--qos-depth', type=int, default=100,

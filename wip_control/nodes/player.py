@@ -112,18 +112,21 @@ class PlayerNode(Node):
                             self.context.ok)
 
     def play(self, *, rate: float = 1.0, start_offset: float = 0.0, loop: bool = False,
-             progress_period: float = 1.0) -> int:
+             progress_period: float = 1.0, delay: float = 0.0) -> int:
         """Publish the bag; returns the number of messages published (all repetitions).
 
         ``rate`` is the speed factor (> 0), ``start_offset`` the seconds of bag time to skip,
         ``loop`` repeats until shutdown, ``progress_period`` the seconds between progress
-        lines (<= 0: none).
+        lines (<= 0: none), ``delay`` the seconds to wait before each pass (>= 0).
         """
+        delay = playback.check_delay(delay)
         schedule = playback.Schedule.of_bag(self.reader.start_time_ns, self.reader.end_time_ns,
                                             rate, start_offset)
         progress = playback.Progress(schedule.span_s, rate, progress_period, time.monotonic())
         while self.context.ok():
             before = self.published
+            if delay > 0.0 and not playback.pause(delay, self.context.ok):
+                break
             self._play_once(schedule, progress)
             if not loop:
                 break
@@ -197,6 +200,7 @@ def main(args: Sequence[str] | None = None) -> int:
         if options.wait_for_recorder:
             node.wait_for_recorder(options.wait_for_recorder, options.wait_timeout)
         node.play(rate=options.rate, start_offset=options.start_offset, loop=options.loop,
+                  delay=options.delay,
                   progress_period=options.progress_period)
         if not node.wait_for_acks(options.wait_timeout) and node.context.ok():
             node.get_logger().warning('not every reliable subscriber acknowledged the last '
