@@ -6,12 +6,12 @@ plain Python floats. With ``WIP_KERNELS=compiled`` the trajectory generator's AG
 engine's compiled twin (:func:`wip_control.core.compiled._agict_law`, numba, no fastmath) on the
 same state array. The twin performs the same operations in the same order, but a compiled
 ``tanh`` and a sequential dot product round differently from NumPy's, so the two choices agree
-to rounding (``test/unit/test_kernels.py``: <= 1e-9 over whole runs of both configurations),
-not bit for bit.
+to rounding (``test/closed_loop/test_kernels.py``: <= 1e-9 over whole runs of eight AGICT
+variants of both configurations), not bit for bit.
 
 The choice is read once per core, when it is built. The ROS nodes and the in-process loop read
 the same variable, so a lockstep graph reproduces the in-process run of the same environment
-exactly (``test/ros/test_lockstep_kernels.py``); comparing a graph and a loop that chose
+exactly (``test/ros/test_lockstep_equality.py``); comparing a graph and a loop that chose
 differently is comparing to rounding.
 
 What it costs and buys (README "Executor and performance knobs"): the law takes ~3 us instead
