@@ -409,3 +409,24 @@ def test_player_clock_start_offset_topic_filter_and_loop(processes, python_modul
     once = [d for _, d in original]
     assert len(looped) > len(once)
     assert looped == (once * (len(looped) // len(once) + 1))[:len(looped)]
+
+
+@pytest.mark.parametrize('option, value, said', [
+    ('--rate', '0', '--rate must be > 0 and finite, got 0.0'),
+    ('--rate', 'inf', '--rate must be > 0 and finite, got inf'),
+    ('--start-offset', 'nan', '--start-offset must be >= 0 s and finite, got nan'),
+    ('--delay', '-1', '--delay must be >= 0 s, got -1.0'),
+    ('--qos-depth', '0', '--qos-depth must be >= 1, got 0'),
+    ('--wait-timeout', 'nan', '--wait-timeout must be >= 0 s and finite, got nan'),
+])
+def test_player_refuses_a_bad_option_before_it_waits_for_anyone(processes, python_module,
+                                                                 tmp_path, option, value, said):
+    # Nobody subscribes, and the wait allows 600 s: a player that checked its options only
+    # after the wait would not have exited when wait_for gives up.
+    _synthetic_bag(tmp_path / 'src', 10**9, n=3, step_ns=10**6)
+    player = processes.start('play', python_module(
+        PLAYER, str(tmp_path / 'src'), '--wait-for-subscribers', '1', '--wait-timeout', '600',
+        option, value))
+    wait_for(lambda: player.proc.poll() is not None, 60, 'the player to exit')
+    assert player.proc.returncode == 1, player.errors()[-3000:]
+    assert f'wip-play: error: {said}' in player.errors()

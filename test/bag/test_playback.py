@@ -42,7 +42,9 @@ def test_schedule_applies_offset_and_rate():
 
 @pytest.mark.parametrize('rate, offset, match', [
     (0.0, 0.0, '--rate must be > 0'), (-1.0, 0.0, '--rate must be > 0'),
-    (float('nan'), 0.0, '--rate must be > 0'), (1.0, -0.1, '--start-offset must be >= 0'),
+    (float('nan'), 0.0, '--rate must be > 0'), (float('inf'), 0.0, '--rate must be > 0'),
+    (1.0, -0.1, '--start-offset must be >= 0'), (1.0, float('nan'), '--start-offset must be'),
+    (1.0, float('inf'), '--start-offset must be'),
 ])
 def test_schedule_rejects_bad_options(rate, offset, match):
     with pytest.raises(BagError, match=match):
@@ -146,3 +148,20 @@ def test_a_negative_or_non_finite_delay_is_refused(bad):
         playback.check_delay(bad)
     assert playback.check_delay(0.0) == 0.0
     assert playback.build_parser().parse_args(['bag', '--delay', '1.5']).delay == 1.5
+
+
+@pytest.mark.parametrize('bad', [-1.0, float('nan'), float('inf')])
+def test_a_negative_or_non_finite_wait_timeout_is_refused(bad):
+    with pytest.raises(BagError, match='--wait-timeout must be >= 0 s and finite'):
+        playback.check_wait_timeout(bad)
+
+
+def test_check_options_names_the_first_bad_option_and_passes_the_defaults():
+    parser = playback.build_parser()
+    playback.check_options(parser.parse_args(['bag']), 0, 10)  # the defaults are fine
+    for argv, match in ((['--rate', '-2'], '--rate'), (['--delay', 'nan'], '--delay'),
+                        (['--start-offset', '-1'], '--start-offset'),
+                        (['--qos-depth', '0'], '--qos-depth'),
+                        (['--wait-timeout', '-1'], '--wait-timeout')):
+        with pytest.raises(BagError, match=match):
+            playback.check_options(parser.parse_args(['bag', *argv]), 0, 10)

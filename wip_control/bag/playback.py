@@ -134,11 +134,12 @@ class Schedule:
     @classmethod
     def of_bag(cls, bag_start_ns: int, bag_end_ns: int, rate: float,
                start_offset: float) -> Schedule:
-        """Validate ``--rate`` (> 0) and ``--start-offset`` (>= 0 s) for a bag's time span."""
-        if not rate > 0.0:
-            raise BagError(f'--rate must be > 0, got {rate}')
-        if start_offset < 0.0:
-            raise BagError(f'--start-offset must be >= 0 s, got {start_offset}')
+        """Validate ``--rate`` (> 0) and ``--start-offset`` (>= 0 s), both finite, for a bag's
+        time span."""
+        if not (math.isfinite(rate) and rate > 0.0):
+            raise BagError(f'--rate must be > 0 and finite, got {rate}')
+        if not (math.isfinite(start_offset) and start_offset >= 0.0):
+            raise BagError(f'--start-offset must be >= 0 s and finite, got {start_offset}')
         return cls(bag_start_ns + round(start_offset * 1e9), bag_end_ns, rate)
 
     @property
@@ -180,6 +181,22 @@ def check_delay(delay: float) -> float:
     if not (math.isfinite(delay) and delay >= 0.0):
         raise BagError(f'--delay must be >= 0 s, got {delay}')
     return delay
+
+
+def check_wait_timeout(timeout: float) -> float:
+    """``--wait-timeout`` in seconds, validated (>= 0 and finite: a NaN would wait forever)."""
+    if not (math.isfinite(timeout) and timeout >= 0.0):
+        raise BagError(f'--wait-timeout must be >= 0 s and finite, got {timeout}')
+    return timeout
+
+
+def check_options(options: argparse.Namespace, bag_start_ns: int, bag_end_ns: int) -> None:
+    """Every numeric option of :func:`build_parser` for a bag's time span, before the player
+    waits for anyone (:class:`BagError` names the first bad one)."""
+    check_delay(options.delay)
+    check_qos_depth(options.qos_depth)
+    check_wait_timeout(options.wait_timeout)
+    Schedule.of_bag(bag_start_ns, bag_end_ns, options.rate, options.start_offset)
 
 
 def check_loop_pass(published_in_pass: int, topics: Sequence[str],

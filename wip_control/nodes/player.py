@@ -185,14 +185,23 @@ def main(args: Sequence[str] | None = None) -> int:
     argv = list(sys.argv if args is None else args)
     options = playback.build_parser(__doc__.splitlines()[0]).parse_args(
         remove_ros_args(argv)[1:])
+    try:  # the bag and the options first: a mistake is said before any wait, not after it
+        reader = BagReader(options.bag, skip_corrupt=options.skip_corrupt)
+    except BagError as exc:
+        print(f'wip-play: error: {exc}', file=sys.stderr)
+        return 1
+    try:
+        playback.check_options(options, reader.start_time_ns, reader.end_time_ns)
+    except BagError as exc:
+        reader.close()
+        print(f'wip-play: error: {exc}', file=sys.stderr)
+        return 1
+    for problem in reader.corruption:
+        print(f'wip-play: warning: skipped {problem}', file=sys.stderr, flush=True)
     middleware.use_writer_profile()
     rclpy.init(args=argv)
     node = None
-    reader = None
     try:
-        reader = BagReader(options.bag, skip_corrupt=options.skip_corrupt)
-        for problem in reader.corruption:
-            print(f'wip-play: warning: skipped {problem}', file=sys.stderr, flush=True)
         node = PlayerNode(reader, topics=options.topics, qos_depth=options.qos_depth,
                           clock=options.clock)
         if options.wait_for_subscribers > 0:
@@ -217,8 +226,7 @@ def main(args: Sequence[str] | None = None) -> int:
         spin.stop_quietly(0)  # a second SIGINT (group + launch) during the clean-up
         if node is not None:
             node.destroy_node()
-        if reader is not None:
-            reader.close()
+        reader.close()
         rclpy.try_shutdown()
     return 0
 
