@@ -15,7 +15,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from wip_control.core import compiled, honn, kernels
+from wip_control.core import batch, compiled, honn, kernels
 from wip_control.core.closed_loop import run_sampled
 from wip_control.core.config import load_config, packaged_config
 from wip_control.core.honn import AGICT, AGICTParams, DesiredForward
@@ -133,3 +133,16 @@ def test_a_generator_field_the_kernel_does_not_mirror_is_refused(monkeypatch):
     monkeypatch.setattr(compiled, 'AGICT_FIELDS', compiled.AGICT_FIELDS - {'sigma'})
     with pytest.raises(kernels.KernelChoiceError, match=r'agict\.sigma'):
         AGICT(AGICTParams())
+
+
+def test_the_batch_engine_builds_no_per_message_kernel_under_compiled(monkeypatch):
+    # The batch reads only the AGICT's constants; a kernel built there is a wasted load.
+    monkeypatch.setenv(kernels.ENV, kernels.COMPILED)
+    built = []
+    real = kernels.AGICTKernel
+    monkeypatch.setattr(kernels, 'AGICTKernel', lambda *a: built.append(a) or real(*a))
+    assert AGICT(AGICTParams(), kernel=False)._kernel is None
+    batch._Cache().agict_of(AGICTParams())
+    assert built == []
+    assert AGICT(AGICTParams())._kernel is not None  # the option itself still works
+    assert len(built) == 1

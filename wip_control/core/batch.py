@@ -334,7 +334,7 @@ class _Cache:
 
     def agict_of(self, p: AGICTParams) -> tuple[np.ndarray, ...]:
         if p not in self.agict:
-            agict = AGICT(p)
+            agict = AGICT(p, kernel=False)  # its constants only: the batch has its own kernels
             scalars, vectors = _pack_agict(p, agict)
             w0 = agict_initial_state(p, 0.0, 0.0)[4:4 + p.neurons].copy()
             self.agict[p] = (scalars, vectors, _factor_table(agict.basis.exponents), w0)

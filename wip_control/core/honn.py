@@ -402,9 +402,14 @@ def initial_state(p: AGICTParams, s0: float, v0: float, tilt0: float = 0.0,
 
 
 class AGICT:
-    """Evaluate the generator (pure :meth:`law`) and run it sampled (:meth:`step`)."""
+    """Evaluate the generator (pure :meth:`law`) and run it sampled (:meth:`step`).
 
-    def __init__(self, params: AGICTParams) -> None:
+    :meth:`law` runs the compiled kernel when ``WIP_KERNELS=compiled``
+    (:func:`wip_control.core.kernels.use_compiled`), unless ``kernel`` is False: the batch
+    engine, which reads only the derived constants and runs kernels of its own, builds none.
+    """
+
+    def __init__(self, params: AGICTParams, *, kernel: bool = True) -> None:
         self.params = params
         self.basis = HONNBasis(6, params.neurons, params.max_order,
                                np.asarray(params.input_scale), params.normalize)
@@ -418,7 +423,7 @@ class AGICT:
         self._t_prev: float | None = None
         self._dot_prev: np.ndarray | None = None
         self._kernel: kernels.AGICTKernel | None = None
-        if kernels.use_compiled():  # WIP_KERNELS=compiled: law() is core.compiled._agict_law
+        if kernel and kernels.use_compiled():  # WIP_KERNELS=compiled: core.compiled._agict_law
             self._kernel = kernels.AGICTKernel(self, factor_indices(self.basis.exponents),
                                                AGICTOutput)
             # Load (or compile) it now, not on the first message: a lockstep plant waits for
