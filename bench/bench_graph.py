@@ -116,14 +116,18 @@ def main(argv: list[str] | None = None) -> int:
                          ('events, depth 1', {'depth': 1}),
                          ('events, /clock every step', {'clock_period': 0.0}),
                          ('composed (1 process)', {'composed': True}),
-                         ('events + recorder', {'record': True}),
-                         ('events, Fast DDS defaults', {'env_extra': DDS_DEFAULTS}),
-                         ('events + recorder, Fast DDS defaults',
-                          {'record': True, 'env_extra': DDS_DEFAULTS}),
+                         # The compiled-kernel variants sit right after their NumPy twins,
+                         # so the alternating order makes each an interleaved pair. (Where a
+                         # run sits matters here: on 2026-12-24 the compiled kernels measured
+                         # x 1.14-1.20 placed after the composed runs, x 1.00 in pairs.)
                          ('composed, compiled kernels',
                           {'composed': True, 'env_extra': COMPILED_KERNELS}),
+                         ('events + recorder', {'record': True}),
                          ('events + recorder, compiled kernels',
-                          {'record': True, 'env_extra': COMPILED_KERNELS})]
+                          {'record': True, 'env_extra': COMPILED_KERNELS}),
+                         ('events + recorder, Fast DDS defaults',
+                          {'record': True, 'env_extra': DDS_DEFAULTS}),
+                         ('events, Fast DDS defaults', {'env_extra': DDS_DEFAULTS})]
         for period in (1e-3, 2e-3):
             ref = in_process(period, args.duration)
             rows.append((f'Tc {period * 1e3:g} ms in-process', ref, ref))
