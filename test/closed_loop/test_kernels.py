@@ -135,6 +135,7 @@ def test_a_generator_field_the_kernel_does_not_mirror_is_refused(monkeypatch):
         AGICT(AGICTParams())
 
 
+@pytest.mark.skipif(not compiled.COMPILED, reason='numba is not installed')
 def test_the_batch_engine_builds_no_per_message_kernel_under_compiled(monkeypatch):
     # The batch reads only the AGICT's constants; a kernel built there is a wasted load.
     monkeypatch.setenv(kernels.ENV, kernels.COMPILED)

@@ -23,6 +23,7 @@ cleanly (exit status 0); a bag that cannot be read or played exits with status 1
 
 from __future__ import annotations
 
+import argparse
 from collections.abc import Sequence
 import sys
 import time
@@ -162,13 +163,14 @@ class PlayerNode(Node):
                     msg.clock.sec, msg.clock.nanosec = stamp
                     clock_pub.publish(msg)
                 publishers[message.topic].publish(message.data)
-                progress.sent(target, time.monotonic())
+                sent_at = time.monotonic()
+                progress.sent(target, sent_at)
             except Exception:  # a signal may shut the context down between check and publish
                 if context.ok():
                     raise
                 return
             self.published += 1
-            progress.maybe_print(time.monotonic(), elapsed_ns, self.published)
+            progress.maybe_print(sent_at, elapsed_ns, self.published)
 
     def wait_for_acks(self, timeout: float) -> bool:
         """Wait until reliable subscribers acknowledged everything (before exiting)."""
@@ -180,20 +182,26 @@ class PlayerNode(Node):
         return ok
 
 
+def _open_checked(options: argparse.Namespace) -> BagReader:
+    """The bag of ``options``, opened, with every numeric option checked against it
+    (:class:`BagError` otherwise, the bag closed again)."""
+    reader = BagReader(options.bag, skip_corrupt=options.skip_corrupt)
+    try:
+        playback.check_options(options, reader.start_time_ns, reader.end_time_ns)
+    except BagError:
+        reader.close()
+        raise
+    return reader
+
+
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of ``wip-play`` and ``player``."""
     argv = list(sys.argv if args is None else args)
     options = playback.build_parser(__doc__.splitlines()[0]).parse_args(
         remove_ros_args(argv)[1:])
     try:  # the bag and the options first: a mistake is said before any wait, not after it
-        reader = BagReader(options.bag, skip_corrupt=options.skip_corrupt)
+        reader = _open_checked(options)
     except BagError as exc:
-        print(f'wip-play: error: {exc}', file=sys.stderr)
-        return 1
-    try:
-        playback.check_options(options, reader.start_time_ns, reader.end_time_ns)
-    except BagError as exc:
-        reader.close()
         print(f'wip-play: error: {exc}', file=sys.stderr)
         return 1
     for problem in reader.corruption:
